@@ -1,0 +1,34 @@
+"""demcg: coarse-graining of DEM output into continuum fields.
+
+The public API::
+
+    snap = demcg.read("case", time="latest")          # one Snapshot
+    for snap in demcg.read_series("case", times="all"): ...
+    grid = demcg.UniformGrid(lower, upper, shape, average=("x", "z"))
+    fields = demcg.coarse_grain(snap, grid, demcg.Gaussian(width=0.005))
+    ds = fields.to_xarray()
+
+Units are SI throughout; stress is the Cauchy stress (tension-positive) unless ``sign="compression"``.
+"""
+
+from __future__ import annotations
+
+from .errors import DemcgError, InputError, ParameterError
+from .readers import list_times, read, read_series
+from .snapshot import Contacts, Particles, Snapshot, Walls
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DemcgError",
+    "InputError",
+    "ParameterError",
+    "Snapshot",
+    "Particles",
+    "Contacts",
+    "Walls",
+    "read",
+    "read_series",
+    "list_times",
+    "__version__",
+]

@@ -1,0 +1,81 @@
+"""The ``demcg`` command line: a thin typer layer over the public API.
+
+Each sub-command lives in its own module with a ``register(app)`` function. Errors that users cause
+(:class:`~demcg.errors.DemcgError`) are printed on one line to stderr with exit code 2; ``--debug``
+shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from ..errors import DemcgError
+
+app = typer.Typer(
+    name="demcg",
+    help="Coarse-grain DEM output (OpenFOAM, LIGGGHTS/LAMMPS, MercuryDPM) into continuum fields.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+_state = {"debug": False}
+
+
+@app.callback()
+def _root(
+    debug: bool = typer.Option(False, "--debug", help="Show full tracebacks on errors."),
+) -> None:
+    """demcg: DEM to continuum fields by spatial coarse-graining."""
+    _state["debug"] = debug
+
+
+def _register_all() -> None:
+    from . import demo, fields, fit, info, rheology
+
+    for mod in (info, fields, fit, demo, rheology):
+        mod.register(app)
+
+
+_register_all()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``demcg`` script; returns the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args
+    try:
+        app(args=args, standalone_mode=False)
+    except DemcgError as exc:
+        if debug:
+            raise
+        typer.echo(f"error: {exc}", err=True)
+        return 2
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        typer.echo("error: interrupted", err=True)
+        return 130
+    except (typer.Exit, SystemExit) as exc:
+        code = getattr(exc, "exit_code", getattr(exc, "code", 0))
+        return int(code or 0)
+    except Exception as exc:  # click usage errors and the like
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            exc.show()
+            return exc.exit_code
+        if isinstance(exc, click.exceptions.Abort):
+            typer.echo("error: aborted", err=True)
+            return 130
+        if debug:
+            raise
+        typer.echo(f"error: {type(exc).__name__}: {exc} (run with --debug for the traceback)", err=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

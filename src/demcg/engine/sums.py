@@ -1,0 +1,92 @@
+"""The engine's output: kernel-weighted sums on a mesh's evaluation points.
+
+Every mesh's ``deposit`` returns a :class:`Sums`; :mod:`demcg.fields` derives every field from it
+(velocity, kinetic stress, pressure, ...). All sums are linear in the particles and contacts, so sums of
+several snapshots can be added (time averaging) and sums of spatial blocks merged (Dask).
+
+With ``G`` the kernel (per unit volume, [1/m^3]; cell-averaged in ``cell`` mode and for Heaviside) and
+``x_c`` the evaluation point of cell ``c``:
+
+========================  ==========  ==========================================================
+name                      shape       definition
+========================  ==========  ==========================================================
+``mass``                  (C,)        sum_p m_p G(x_c - x_p)                       [kg/m^3]
+``volume``                (C,)        sum_p V_p G(x_c - x_p)                       [-] (phi)
+``number``                (C,)        sum_p G(x_c - x_p)                           [1/m^3]
+``diameter``              (C,)        sum_p d_p G(x_c - x_p)                       [m/m^3]
+``momentum``              (C, 3)      sum_p m_p v_p G                              [kg/(m^2 s)]
+``momentum_flux``         (C, 3, 3)   sum_p m_p v_p (x) v_p G                      [Pa]
+``contact_stress``        (C, 3, 3)   -sum_c f_c (x) b_c int_0^1 G(x_c - x_j - s b_c) ds   [Pa]
+``wall_stress``           (C, 3, 3)   -sum_w f_w (x) b_w int_0^1 G(x_c - p_w - s b_w) ds   [Pa]
+``wall_force``            (C, 3)      sum_w f_w G(x_c - p_w)    (Weinhart 2012's boundary force density)
+``contact_number``        (C,)        sum_p z_p G(x_c - x_p), z_p pair contacts of p   [1/m^3]
+``fabric``                (C, 3, 3)   sum_p sum_{c of p} n_c (x) n_c G(x_c - x_p)   [1/m^3]
+========================  ==========  ==========================================================
+
+``f_c`` is the force on i by j and ``b_c = x_i - x_j`` (minimum image); for walls ``b_w = x_i - p_w``,
+from the contact point ``p_w`` to the particle centre. The stresses are tension-positive (Cauchy).
+
+Contact attribution: ``"line"`` (default) uses the line integral above; ``"contact_point"`` puts the
+whole contact at its contact point (the paper's own variant); ``"particles"`` puts half of ``-f (x) b``
+at each particle centre (LAMMPS's per-atom virial attribution).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+SUM_NAMES: tuple[str, ...] = (
+    "mass", "volume", "number", "diameter", "momentum", "momentum_flux", "contact_stress",
+    "wall_stress", "wall_force", "contact_number", "fabric",
+)
+_TRAILING: dict[str, tuple[int, ...]] = {
+    "mass": (), "volume": (), "number": (), "diameter": (), "momentum": (3,), "momentum_flux": (3, 3),
+    "contact_stress": (3, 3), "wall_stress": (3, 3), "wall_force": (3,), "contact_number": (),
+    "fabric": (3, 3),
+}
+
+
+@dataclass(eq=False)
+class Sums:
+    """Kernel-weighted sums of one snapshot (or the sum of several) on C evaluation points."""
+
+    mass: FloatArray
+    volume: FloatArray
+    number: FloatArray
+    diameter: FloatArray
+    momentum: FloatArray
+    momentum_flux: FloatArray
+    contact_stress: FloatArray
+    wall_stress: FloatArray
+    wall_force: FloatArray
+    contact_number: FloatArray
+    fabric: FloatArray
+
+    @classmethod
+    def zeros(cls, n_cells: int) -> Sums:
+        """All-zero sums on ``n_cells`` points."""
+        return cls(**{k: np.zeros((n_cells, *_TRAILING[k])) for k in SUM_NAMES})
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.mass.shape[0])
+
+    def __add__(self, other: Sums) -> Sums:
+        return Sums(**{f.name: getattr(self, f.name) + getattr(other, f.name) for f in fields(self)})
+
+    def __iadd__(self, other: Sums) -> Sums:
+        for f in fields(self):
+            getattr(self, f.name)[...] += getattr(other, f.name)
+        return self
+
+    def scaled(self, factor: float) -> Sums:
+        """A copy with every sum multiplied by ``factor`` (e.g. 1/n for a time average)."""
+        return Sums(**{f.name: getattr(self, f.name) * factor for f in fields(self)})
+
+    def as_dict(self) -> dict[str, FloatArray]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
