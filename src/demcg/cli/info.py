@@ -1,9 +1,131 @@
-"""CLI commands: info (not implemented yet)."""
+"""``demcg info PATH``: what a DEM output holds (format, times, counts, domain), and for OpenFOAM cases
+``--check-forces``: how well the recovered contact forces reproduce OpenFOAM's own per-parcel ``f``."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+from typing import Any
+
 import typer
+
+from ..errors import ParameterError
+
+
+def _fmt_times(times: list[float]) -> str:
+    if len(times) > 8:
+        return ", ".join(f"{t:g}" for t in times[:3]) + f", ... ({len(times)} times), " + ", ".join(
+            f"{t:g}" for t in times[-3:])
+    return ", ".join(f"{t:g}" for t in times)
+
+
+def gather(path: Path, time: str = "latest", cloud: str | None = None, check_forces: bool = False,
+           nsub: int | None = None) -> dict[str, Any]:
+    """The facts ``demcg info`` prints, as a JSON-serialisable dict."""
+    from ..readers import _module, detect_format, select_times
+
+    fmt = detect_format(path)
+    mod = _module(fmt)
+    opts: dict[str, Any] = {}
+    if fmt == "openfoam":
+        opts["cloud"] = cloud
+    elif cloud is not None or nsub is not None:
+        raise ParameterError("--cloud and --nsub apply to OpenFOAM cases only")
+    times = list(mod.list_times(path, **opts))
+    sel = select_times(times, time, path)
+    info: dict[str, Any] = {"path": str(path), "format": fmt, "times": times}
+    if fmt == "openfoam":
+        from ..readers.openfoam import FoamCase
+
+        info["cloud"] = FoamCase(path, cloud).cloud
+        opts["nsub"] = nsub
+    per_time = []
+    for snap in mod.read_series(path, sel, **opts):
+        s = snap.summary()
+        row = {"time": s["time"], "particles": s["particles"], "pair_contacts": s["pair_contacts"],
+               "wall_contacts": s["wall_contacts"], "diameter_min": s["diameter_min"],
+               "diameter_max": s["diameter_max"]}
+        if "nSub" in snap.metadata:
+            row["nsub"] = snap.metadata["nSub"]
+            row["nsub_source"] = snap.metadata.get("nSub_source")
+        per_time.append(row)
+        info.update({"bounds": s["bounds"], "periodic": s["periodic"], "dim": s["dim"],
+                     "empty_axis": snap.empty_axis, "walls": list(snap.wall_names)})
+    info["selected"] = per_time
+    if check_forces:
+        if fmt != "openfoam":
+            raise ParameterError("--check-forces applies to OpenFOAM cases only (the other formats write the forces)")
+        from ..readers.openfoam import check_forces as chk
+
+        checks = []
+        for t in sel:
+            r = chk(path, t, cloud=cloud, nsub=nsub)
+            checks.append({"time": r["time"], "name": r["name"], "max_rel_force_error": r["rel"],
+                           "max_rel_torque_error": r["rel_torque"], "nsub": r["nsub"],
+                           "nsub_source": r["nsub_source"], "dt_s": r["dt_s"]})
+        info["check_forces"] = checks
+    return info
+
+
+def _print(info: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    con = Console()
+    axes = "xyz"
+    head = Table(show_header=False, box=None)
+    head.add_row("path", info["path"])
+    head.add_row("format", info["format"] + (f" (cloud {info['cloud']})" if "cloud" in info else ""))
+    head.add_row("output times", _fmt_times(info["times"]))
+    if "bounds" in info:
+        lo, hi = info["bounds"]
+        head.add_row("domain", "  ".join(f"{axes[k]}: [{lo[k]:.6g}, {hi[k]:.6g}] m" for k in range(3)))
+        per = [axes[k] for k in range(3) if info["periodic"][k]]
+        head.add_row("periodic", ", ".join(per) if per else "none")
+        dim = f"{info['dim']}-D" + (f" (empty axis {axes[info['empty_axis']]})" if info.get("empty_axis") is not None
+                                     else "")
+        head.add_row("dimension", dim)
+        if info.get("walls"):
+            head.add_row("walls", ", ".join(info["walls"]))
+    con.print(head)
+    tab = Table(title="selected times")
+    for col in ("time [s]", "particles", "pair contacts", "wall contacts", "d min [m]", "d max [m]", "nSub"):
+        tab.add_column(escape(col), justify="right")
+    for r in info["selected"]:
+        tab.add_row(f"{r['time']:.10g}", str(r["particles"]), str(r["pair_contacts"]), str(r["wall_contacts"]),
+                    "-" if r["diameter_min"] is None else f"{r['diameter_min']:.6g}",
+                    "-" if r["diameter_max"] is None else f"{r['diameter_max']:.6g}",
+                    f"{r['nsub']} ({r['nsub_source']})" if "nsub" in r else "-")
+    con.print(tab)
+    if "check_forces" in info:
+        ct = Table(title="recovered contact forces vs OpenFOAM f: max|sum - f| / max|f|", min_width=60)
+        for col in ("time [s]", "force", "torque", "nSub", "dt_s [s]"):
+            ct.add_column(escape(col), justify="right")
+        for r in info["check_forces"]:
+            ct.add_row(f"{r['time']:.10g}", f"{r['max_rel_force_error']:.2e}",
+                       "-" if r["max_rel_torque_error"] is None else f"{r['max_rel_torque_error']:.2e}",
+                       f"{r['nsub']} ({r['nsub_source']})", f"{r['dt_s']:.6g}")
+        con.print(ct)
+
+
+def info(
+    path: Path = typer.Argument(..., help="Case directory or output file."),
+    time: str = typer.Option("latest", "--time", "-t", help="Times to summarise: all, latest, T, T1,T2 or T1:T2."),
+    cloud: str | None = typer.Option(None, "--cloud", help="OpenFOAM cloud name (default kinematicCloud)."),
+    check_forces: bool = typer.Option(False, "--check-forces",
+                                      help="OpenFOAM: compare the recovered contact forces with the stored f."),
+    nsub: int | None = typer.Option(None, "--nsub", help="OpenFOAM: collision sub-cycles (default: from the log)."),
+    as_json: bool = typer.Option(False, "--json", help="Print machine-readable JSON."),
+) -> None:
+    """Show what a DEM output holds: format, times, counts, diameters, domain, periodicity, 2-D/3-D."""
+    data = gather(path, time, cloud, check_forces, nsub)
+    if as_json:
+        typer.echo(json.dumps(data, indent=2))
+    else:
+        _print(data)
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to the app."""
+    app.command("info")(info)

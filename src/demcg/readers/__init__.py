@@ -12,6 +12,7 @@ Readers turn files into :class:`~demcg.snapshot.Snapshot` objects and nothing el
 
 from __future__ import annotations
 
+import glob as _glob
 import importlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -37,7 +38,7 @@ def _module(fmt: str) -> ModuleType:
 def detect_format(path: str | Path) -> str:
     """Return the name of the reader for ``path`` (a case directory or a file)."""
     p = Path(path)
-    if not p.exists():
+    if not p.exists() and not _glob.glob(str(p)) and not p.with_name(p.name + ".data").exists():
         raise InputError(p, "no such file or directory")
     for fmt in FORMATS:
         if _module(fmt).detect(p):

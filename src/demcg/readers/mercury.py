@@ -1,21 +1,499 @@
-"""Reader placeholder: this format is not implemented yet (detect() is always False)."""
+"""Reader for MercuryDPM output: ``<name>.data`` (particles), ``<name>.fstat`` (contacts), ``<name>.restart``.
+
+Conventions (shared/docs/mercury-format.md, matched to MercuryCG's reading):
+
+* ``.data`` blocks: header ``N t xmin ymin zmin xmax ymax zmax`` (3-D, 14 columns per particle:
+  ``x y z vx vy vz r euler(3) omega(3) info``) or ``N t xmin ymin xmax ymax`` (2-D, 8 columns:
+  ``x y vx vy r angleZ -omegaZ info``). The particle index in ``.fstat`` is the 0-based row of the block.
+* ``.fstat`` blocks: three ``#`` header lines, then ``t i j cx cy cz delta deltat fn ft nx ny nz tx ty tz``.
+  Force on i = ``fn n + ft t`` (n from j to i). Each pair of flowing particles is written twice; like
+  MercuryCG we keep the line with ``j >= i`` or whose partner j is fixed. The contact point is recomputed
+  as ``x_i - (a_i - delta/2) n`` and the branch vector is ``(a_i + a_j - delta) n`` (correct for
+  periodic contacts, whose j is the real, far-away particle). Wall lines (``j < 0``, wall ``-j-1``) carry
+  the opposite sign: force on i = ``-(fn n + ft t)``, normal towards the particle ``-n``.
+* ``.restart``: domain, species densities, periodic boundaries, gravity, time step, and which particles
+  are fixed (``invMass 0``), matched by index.
+
+Units are those of the simulation (often dimensionless: d = m = g = 1); ``metadata["units"]`` says so.
+
+Options
+-------
+density: float or dict species -> density, used when there is no ``.restart`` (mass = rho 4/3 pi a^3).
+fixed_species: iterable of int, species marked fixed when the restart cannot tell (or to override it).
+periodic: three bools, when there is no ``.restart``.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..snapshot import Snapshot
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InputError, ParameterError
+from ..snapshot import Contacts, Particles, Snapshot, Walls
+from .lammps import head_lines, open_text, parse_rows
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["detect", "list_times", "read_series", "Restart", "read_restart"]
+
+_EXTS = (".data", ".fstat", ".restart")
+
+
+# ----------------------------------------------------------------------------------------- paths
+@dataclass
+class _Files:
+    data: Path
+    fstat: Path | None
+    restart: Path | None
+
+
+def _strip(p: Path) -> Path:
+    name = p.name.removesuffix(".gz")
+    for ext in _EXTS:
+        if name.endswith(ext):
+            return p.with_name(name[: -len(ext)])
+    return p
+
+
+def _with(base: Path, ext: str) -> Path | None:
+    for cand in (base.with_name(base.name + ext), base.with_name(base.name + ext + ".gz")):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def _looks_data(p: Path) -> bool:
+    head = head_lines(p, 2)
+    if not head:
+        return False
+    w = head[0].split()
+    if len(w) not in (6, 8):
+        return False
+    try:
+        [float(x) for x in w]
+        n = int(w[0])
+    except ValueError:
+        return False
+    if n == 0:
+        return True
+    return len(head) > 1 and len(head[1].split()) in (8, 14)
+
+
+def _files(path: Path) -> _Files:
+    p = Path(path)
+    if p.is_dir():
+        datas = sorted(q for q in p.iterdir() if q.name.endswith((".data", ".data.gz")) and _looks_data(q))
+        if not datas:
+            raise InputError(p, "no MercuryDPM .data file in this folder")
+        if len(datas) > 1:
+            raise InputError(p, "several MercuryDPM .data files here (" + ", ".join(q.name for q in datas)
+                             + "); give one")
+        base = _strip(datas[0])
+    else:
+        base = _strip(p)
+    data = _with(base, ".data")
+    if data is None:
+        raise InputError(p, f"no MercuryDPM data file {base.name}.data")
+    if not _looks_data(data):
+        raise InputError(data, "not a MercuryDPM .data file (first line is not 'N t xmin ymin zmin xmax ymax zmax')", 1)
+    return _Files(data, _with(base, ".fstat"), _with(base, ".restart"))
 
 
 def detect(path: Path) -> bool:
-    return False
+    """True for ``<name>.data``/``.fstat``/``.restart`` (or the bare ``<name>``) of a MercuryDPM run, or its folder."""
+    p = Path(path)
+    if p.is_file():
+        name = p.name.removesuffix(".gz")
+        if not name.endswith(_EXTS):
+            return False
+        if name.endswith(".restart"):
+            head = head_lines(p, 1)
+            if not head or not head[0].startswith("MercuryDPM"):
+                return False
+    elif p.is_dir():
+        if not any(q.name.endswith((".data", ".data.gz")) for q in p.iterdir()):
+            return False
+    elif not p.parent.is_dir():
+        return False
+    try:
+        _files(p)
+    except InputError:
+        return False
+    return True
 
 
+# ----------------------------------------------------------------------------------------- restart
+@dataclass
+class Restart:
+    """What a MercuryDPM ``.restart`` file says (the parts a reader needs)."""
+
+    path: Path
+    lower: FloatArray
+    upper: FloatArray
+    periodic: tuple[bool, bool, bool]
+    densities: dict[int, float]
+    gravity: FloatArray | None
+    dt: float | None
+    dim: int
+    species: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    inv_mass: FloatArray = field(default_factory=lambda: np.zeros(0))
+    radius: FloatArray = field(default_factory=lambda: np.zeros(0))
+    walls: list[str] = field(default_factory=list)
+    time: float | None = None
+
+
+def _kv(words: Sequence[str], key: str, n: int, path: Path, line: int) -> list[float]:
+    try:
+        k = list(words).index(key)
+        return [float(x) for x in words[k + 1 : k + 1 + n]]
+    except (ValueError, IndexError):
+        raise InputError(path, f"expected '{key}' followed by {n} number(s)", line) from None
+
+
+def read_restart(path: Path) -> Restart:
+    """Parse the setup part of a MercuryDPM restart file (interactions are skipped)."""
+    lo = np.zeros(3)
+    hi = np.zeros(3)
+    per = [False, False, False]
+    dens: dict[int, float] = {}
+    grav = None
+    dt = None
+    time = None
+    dim = 3
+    walls: list[str] = []
+    sp: list[int] = []
+    inv: list[float] = []
+    rad: list[float] = []
+    with open_text(path) as fh:
+        first = fh.readline()
+        if not first.startswith("MercuryDPM"):
+            raise InputError(path, "not a MercuryDPM restart file (first line does not start with 'MercuryDPM')", 1)
+        lineno = 1
+        mode = ""
+        remaining = 0
+        for line in fh:
+            lineno += 1
+            w = line.split()
+            if not w:
+                continue
+            if remaining > 0 and mode == "Species" and not w[0].endswith("Species"):
+                remaining = 0
+            if remaining > 0:
+                remaining -= 1
+                if mode == "Particles":
+                    v = _kv(w, "indSpecies", 1, path, lineno)
+                    sp.append(int(v[0]))
+                    rad.append(_kv(w, "radius", 1, path, lineno)[0])
+                    inv.append(_kv(w, "invMass", 1, path, lineno)[0])
+                elif mode == "Species" and "density" in w and "id" in w:
+                    dens[int(_kv(w, "id", 1, path, lineno)[0])] = _kv(w, "density", 1, path, lineno)[0]
+                elif mode == "Walls":
+                    walls.append(f"{w[0]}{int(_kv(w, 'id', 1, path, lineno)[0])}" if "id" in w else w[0])
+                elif mode == "Boundaries" and w[0] == "PeriodicBoundary":
+                    nrm = np.abs(np.array(_kv(w, "normal", 3, path, lineno)))
+                    if nrm.max() > 0:
+                        per[int(np.argmax(nrm))] = True
+                elif mode == "Interactions":
+                    remaining = 0
+                    break
+                continue
+            key = w[0]
+            if key == "xMin":
+                for ax, a in enumerate("xyz"):
+                    if f"{a}Min" in w:
+                        lo[ax] = _kv(w, f"{a}Min", 1, path, lineno)[0]
+                        hi[ax] = _kv(w, f"{a}Max", 1, path, lineno)[0]
+            elif key == "timeStep":
+                dt = _kv(w, "timeStep", 1, path, lineno)[0]
+                if "time" in w:
+                    time = _kv(w, "time", 1, path, lineno)[0]
+            elif key == "systemDimensions":
+                dim = int(_kv(w, "systemDimensions", 1, path, lineno)[0])
+                if "gravity" in w:
+                    grav = np.array(_kv(w, "gravity", 3, path, lineno))
+            elif key in ("Species", "Walls", "Boundaries", "Particles", "Interactions") and len(w) >= 2:
+                mode = key
+                try:
+                    remaining = int(w[1])
+                except ValueError:
+                    raise InputError(path, f"bad count after {key}", lineno) from None
+                if key == "Species":
+                    remaining = 10**9  # species and mixed-species lines, until the next section
+                if key == "Interactions":
+                    break
+    if mode in ("Particles",) and remaining > 0:
+        raise InputError(path, f"restart file ends {remaining} particle line(s) early", lineno)
+    return Restart(path, lo, hi, (per[0], per[1], per[2]), dens, grav, dt, dim,
+                   np.asarray(sp, np.int64), np.asarray(inv), np.asarray(rad), walls, time)
+
+
+# ----------------------------------------------------------------------------------------- data / fstat
+@dataclass
+class _Block:
+    time: float
+    header: list[float]
+    rows: FloatArray | None
+    line: int
+
+
+def _data_blocks(path: Path, want: set[float] | None, parse: bool = True) -> Iterator[_Block]:
+    with open_text(path) as fh:
+        lineno = 0
+        while True:
+            line = fh.readline()
+            if not line:
+                return
+            lineno += 1
+            if not line.strip():
+                continue
+            w = line.split()
+            try:
+                hdr = [float(x) for x in w]
+            except ValueError:
+                raise InputError(path, f"expected a block header 'N t xmin ... zmax', found {line.strip()[:40]!r}",
+                                 lineno) from None
+            if len(hdr) not in (6, 8) or hdr[0] != int(hdr[0]) or hdr[0] < 0:
+                raise InputError(path, f"expected a block header 'N t xmin ... zmax' (8 numbers), found "
+                                       f"{len(hdr)} numbers", lineno)
+            n = int(hdr[0])
+            ncol = 14 if len(hdr) == 8 else 8
+            first = lineno + 1
+            rows: list[str] = []
+            for _ in range(n):
+                s = fh.readline()
+                if not s:
+                    raise InputError(path, f"truncated block at t = {hdr[1]:g}: {n} particles announced, "
+                                           f"{len(rows)} found", lineno + 1)
+                lineno += 1
+                rows.append(s)
+            data = None
+            if parse and (want is None or _has(want, hdr[1])):
+                data = parse_rows(rows, ncol, path, first, what="particle line")
+            yield _Block(hdr[1], hdr, data, first)
+
+
+def _has(want: set[float], t: float) -> bool:
+    return any(abs(t - x) <= 1e-9 * max(abs(t), abs(x), 1e-300) or t == x for x in want)
+
+
+def _fstat_block(path: Path, t: float) -> _Block | None:
+    """The .fstat block at time t (None if absent)."""
+    with open_text(path) as fh:
+        lineno = 0
+        cur_t: float | None = None
+        rows: list[str] = []
+        first = 0
+        hdr_left = 0
+        for line in fh:
+            lineno += 1
+            if line.startswith("#"):
+                if hdr_left == 0:
+                    if cur_t is not None and _has({t}, cur_t):
+                        return _Block(cur_t, [], parse_rows(rows, 16, path, first, what="contact line"), first)
+                    w = line[1:].split()
+                    try:
+                        cur_t = float(w[0])
+                    except (ValueError, IndexError):
+                        raise InputError(path, "bad .fstat block header (expected '# t 1')", lineno) from None
+                    rows = []
+                    hdr_left = 2
+                else:
+                    hdr_left -= 1
+                first = lineno + 1
+                continue
+            if cur_t is None:
+                raise InputError(path, "not a MercuryDPM .fstat file (no '# t' block header)", lineno)
+            if hdr_left:
+                raise InputError(path, "truncated .fstat block header (expected 3 '#' lines)", lineno)
+            if line.strip() and _has({t}, cur_t):
+                rows.append(line)
+        if cur_t is not None and _has({t}, cur_t):
+            if hdr_left:
+                raise InputError(path, "file ends inside a .fstat block header", lineno)
+            return _Block(cur_t, [], parse_rows(rows, 16, path, first, what="contact line"), first)
+    return None
+
+
+# ----------------------------------------------------------------------------------------- API
 def list_times(path: Path, **options: Any) -> list[float]:
-    raise NotImplementedError
+    """Times of the ``.data`` blocks (simulation units)."""
+    f = _files(Path(path))
+    return [b.time for b in _data_blocks(f.data, None, parse=False)]
 
 
 def read_series(path: Path, times: list[float], **options: Any) -> Iterator[Snapshot]:
-    raise NotImplementedError
+    """One :class:`Snapshot` per requested time, from the matching ``.data`` and ``.fstat`` blocks."""
+    f = _files(Path(path))
+    rs = read_restart(f.restart) if f.restart is not None else None
+    want = set(float(t) for t in times)
+    blocks: dict[float, _Block] = {}
+    for b in _data_blocks(f.data, want):
+        if b.rows is not None:
+            blocks[b.time] = b
+            if len(blocks) == len(want):
+                break
+    for t in times:
+        match = [k for k in blocks if _has({float(t)}, k)]
+        if not match:
+            raise InputError(f.data, f"no block at t = {t:g}")
+        yield _build(f, rs, blocks[match[0]], options)
+
+
+def _build(f: _Files, rs: Restart | None, b: _Block, opts: dict[str, Any]) -> Snapshot:
+    assert b.rows is not None
+    d = b.rows
+    n = d.shape[0]
+    hdr = b.header
+    notes: list[str] = []
+    if len(hdr) == 8:
+        dim = 3
+        pos = d[:, 0:3].copy()
+        vel = d[:, 3:6].copy()
+        rad = d[:, 6].copy()
+        om = d[:, 10:13].copy()
+        info = d[:, 13]
+        lo = np.array(hdr[2:5])
+        hi = np.array(hdr[5:8])
+    else:
+        dim = 2
+        pos = np.column_stack([d[:, 0], d[:, 1], np.zeros(n)])
+        vel = np.column_stack([d[:, 2], d[:, 3], np.zeros(n)])
+        rad = d[:, 4].copy()
+        om = np.column_stack([np.zeros(n), np.zeros(n), -d[:, 6]])
+        info = d[:, 7]
+        lo = np.array([hdr[2], hdr[3], -0.5])
+        hi = np.array([hdr[4], hdr[5], 0.5])
+        notes.append("2-D run: z set to 0, domain thickness 1 along z")
+    if np.any(rad <= 0):
+        k = int(np.nonzero(rad <= 0)[0][0])
+        raise InputError(f.data, "particle radius must be positive", b.line + k)
+    species = info.astype(np.int64)
+    use_restart = rs is not None and rs.species.size == n
+    if rs is not None and not use_restart:
+        notes.append(f"restart file has {rs.species.size} particles, data block {n}: species from column 14, "
+                     "fixed flags from fixed_species=")
+    dens_opt = opts.get("density")
+    if use_restart and rs is not None:
+        species = rs.species.copy()
+    if dens_opt is not None:
+        if isinstance(dens_opt, dict):
+            dens = {int(k): float(v) for k, v in dens_opt.items()}
+        else:
+            dens = {int(s): float(dens_opt) for s in np.unique(species)}
+    elif rs is not None and rs.densities:
+        dens = rs.densities
+    else:
+        raise InputError(f.data, "no .restart file next to it to give the species densities; pass density=")
+    miss = sorted(set(np.unique(species).tolist()) - set(dens))
+    if miss:
+        raise InputError(f.restart or f.data, f"no density for species {miss}")
+    rho = np.array([dens[int(s)] for s in species])
+    vol = (4.0 / 3.0 * np.pi * rad**3) if dim == 3 else (np.pi * rad**2)  # MercuryDPM 2-D: disc area
+    mass = rho * vol
+    fixed = np.zeros(n, bool)
+    if opts.get("fixed_species") is not None:
+        fs = opts["fixed_species"]
+        fs = [fs] if isinstance(fs, int | np.integer) else list(fs)
+        fixed = np.isin(species, np.asarray(fs, np.int64))
+    elif use_restart and rs is not None:
+        fixed = rs.inv_mass == 0
+    else:
+        notes.append("fixed particles unknown (no matching .restart): none marked fixed")
+    periodic: tuple[bool, bool, bool]
+    if opts.get("periodic") is not None:
+        pp = [bool(x) for x in opts["periodic"]]
+        if len(pp) != 3:
+            raise ParameterError("periodic must be three booleans")
+        periodic = (pp[0], pp[1], pp[2])
+    elif rs is not None:
+        periodic = rs.periodic
+    else:
+        periodic = (False, False, False)
+        notes.append("periodicity unknown (no .restart): none assumed")
+    particles = Particles(np.arange(n, dtype=np.int64), pos, vel, om, 2.0 * rad, mass, rho, fixed)
+
+    contacts = Contacts.empty()
+    walls = Walls.empty()
+    meta: dict[str, Any] = {"units": "as in the simulation (MercuryDPM; often dimensionless d = m = g = 1)",
+                            "species": species}
+    if f.fstat is not None and opts.get("contacts") is not False:
+        fb = _fstat_block(f.fstat, b.time)
+        if fb is None:
+            notes.append(f"no .fstat block at t = {b.time:g}")
+        else:
+            contacts, walls, stats = _contacts(fb, f.fstat, particles)
+            meta.update(stats)
+            meta["contact_file"] = str(f.fstat)
+    if notes:
+        meta["notes"] = notes
+    if rs is not None and rs.dt is not None:
+        meta["dt"] = rs.dt
+    wall_names = tuple(rs.walls) if rs is not None else ()
+    if walls.n and walls.wall.max() >= len(wall_names):
+        wall_names = tuple(list(wall_names) + [f"wall{k}" for k in range(len(wall_names), int(walls.wall.max()) + 1)])
+    snap = Snapshot(time=float(b.time), particles=particles, contacts=contacts, walls=walls,
+                    bounds=np.array([lo, hi]), periodic=periodic, dim=dim, empty_axis=2 if dim == 2 else None,
+                    gravity=None if rs is None or rs.gravity is None else rs.gravity.copy(),
+                    source=str(f.data), format="mercury", wall_names=wall_names, metadata=meta)
+    return snap.validate()
+
+
+def _contacts(fb: _Block, path: Path, p: Particles) -> tuple[Contacts, Walls, dict[str, Any]]:
+    assert fb.rows is not None
+    d = fb.rows
+    n = p.n
+    i = d[:, 1]
+    j = d[:, 2]
+    for arr, nm in ((i, "i"), (j, "j")):
+        bad = np.nonzero(arr != np.round(arr))[0]
+        if bad.size:
+            raise InputError(path, f"particle index {nm} = {arr[bad[0]]!r} is not an integer", fb.line + int(bad[0]))
+    ii = i.astype(np.int64)
+    jj = j.astype(np.int64)
+    bad = np.nonzero((ii < 0) | (ii >= n) | (jj >= n))[0]
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(path, f"contact names particle {ii[k]} / {jj[k]}, but the .data block has {n} particles "
+                               f"(0..{n - 1})", fb.line + k)
+    delta = d[:, 6]
+    fn = d[:, 8]
+    ft = d[:, 9]
+    nv = d[:, 10:13]
+    tv = d[:, 13:16]
+    force = fn[:, None] * nv + ft[:, None] * tv
+    wall = jj < 0
+    pair = ~wall
+    fixed = p.fixed
+    jc = np.where(pair, jj, 0)
+    keep = pair & ((jj >= ii) | fixed[jc])
+    ki, kj = ii[keep], jj[keep]
+    # a pair kept twice (both lines j >= i cannot happen; fixed partner twice would) -> keep first
+    a = np.minimum(ki, kj)
+    bb = np.maximum(ki, kj)
+    key = a * (n + 1) + bb
+    _, first = np.unique(key, return_index=True)
+    sel = np.nonzero(keep)[0][np.sort(first)]
+    ri, rj = p.radius[ii[sel]], p.radius[jj[sel]]
+    nsel = nv[sel]
+    branch = (ri + rj - delta[sel])[:, None] * nsel
+    point = p.position[ii[sel]] - (ri - 0.5 * delta[sel])[:, None] * nsel
+    contacts = Contacts(ii[sel], jj[sel], force[sel], branch, point)
+    w = np.nonzero(wall)[0]
+    n_true = -nv[w]
+    wpoint = p.position[ii[w]] - (p.radius[ii[w]] - 0.5 * delta[w])[:, None] * n_true
+    walls = Walls(ii[w], -force[w], wpoint, p.position[ii[w]] - wpoint, (-jj[w] - 1).astype(np.int64))
+    fixed_partner = fixed[jj[sel]] | fixed[ii[sel]]
+    stats = {
+        "fstat_lines": int(d.shape[0]),
+        "contact_overlap": delta[sel].copy(),
+        "n_base_contacts": int(fixed_partner.sum()),
+        "n_dropped_duplicates": int(keep.sum() - sel.size),
+    }
+    return contacts, walls, stats
+
+

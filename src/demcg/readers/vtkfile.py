@@ -1,21 +1,318 @@
-"""Reader placeholder: this format is not implemented yet (detect() is always False)."""
+"""Reader for particle VTK files (``.vtk`` legacy, ``.vtp``, ``.vtu``, and ``.pvd`` collections).
+
+As written by LIGGGHTS ``dump custom/vtk`` or ParaView: the points are the particle centres, point data
+holds ``radius`` or ``diameter``, ``v``, ``omega``, ``mass`` or ``density``, ``id``, ``type`` (other
+spellings are recognised, see ``ARRAY_NAMES``; ``arrays=`` maps our names to the file's). No contacts.
+
+A folder (or a glob) of files is a series, one file per snapshot; the time is the field-data array
+``TIME`` (or ``TimeValue``) when present, else the last number in the file name times ``dt=`` (or the
+number itself, noted in ``metadata["time_unit"]``); without ``dt=``, the ``timestep`` of a LAMMPS/LIGGGHTS
+log or input script in the folder or its parent is used (and its ``boundary`` gives the periodicity). A ``.pvd`` gives the times of its data sets.
+The domain comes from ``bounds=`` (2x3), else from a LIGGGHTS ``*_boundingBox_<step>.vtk`` file next to
+the data, else from the particles' extent; ``periodic=`` (3 bools, default none) marks periodic axes,
+along which the positions are wrapped into the box. ``fixed_types=`` marks particles of those types fixed.
+LIGGGHTS writes positions in single precision (about 1e-5 m here).
+"""
 
 from __future__ import annotations
 
+import glob as _glob
+import re
+import xml.etree.ElementTree as ET
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..snapshot import Snapshot
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InputError, ParameterError
+from ..snapshot import Particles, Snapshot
+from .lammps import Script, parse_script, script_candidates
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["detect", "list_times", "read_series", "ARRAY_NAMES"]
+
+EXTS = (".vtk", ".vtp", ".vtu")
+#: accepted array names per quantity (first found wins)
+ARRAY_NAMES: dict[str, tuple[str, ...]] = {
+    "id": ("id", "ID", "Id", "particle_id", "ids"),
+    "type": ("type", "Type", "types"),
+    "radius": ("radius", "Radius", "r", "radii"),
+    "diameter": ("diameter", "Diameter", "d", "diameters"),
+    "velocity": ("v", "velocity", "Velocity", "vel", "U", "Velocities"),
+    "angular_velocity": ("omega", "angular_velocity", "AngularVelocity", "angularVelocity", "omegas", "w"),
+    "mass": ("mass", "Mass", "masses"),
+    "density": ("density", "Density", "rho"),
+}
+_NUM = re.compile(r"(\d+(?:\.\d+)?(?:[eE][-+]?\d+)?)")
+
+
+@dataclass
+class _Item:
+    path: Path
+    time: float
+    number: float | None
+
+
+def _is_bbox(p: Path) -> bool:
+    return "boundingbox" in p.name.lower()
+
+
+def _number(p: Path) -> float | None:
+    stem = p.name
+    for ext in EXTS:
+        stem = stem.removesuffix(ext)
+    nums = re.findall(r"\d+", stem)
+    return float(nums[-1]) if nums else None
+
+
+def _files(path: Path) -> list[Path]:
+    s = str(path)
+    if any(c in s for c in "*?[") and not path.exists():
+        files = sorted(Path(f) for f in _glob.glob(s))
+    elif path.is_dir():
+        files = sorted(q for q in path.iterdir() if q.suffix in EXTS)
+    else:
+        return [path]
+    files = [f for f in files if f.suffix in EXTS and not _is_bbox(f)]
+    if not files:
+        raise InputError(path, "no particle VTK files (.vtk, .vtp, .vtu) here")
+    groups: dict[str, list[Path]] = {}
+    for f in files:
+        groups.setdefault(re.sub(r"\d+", "*", f.name), []).append(f)
+    if len(groups) > 1:
+        named = [g for g in groups if "part" in g.lower()]
+        if len(named) != 1:
+            raise InputError(path, "several series of VTK files here (" + ", ".join(sorted(groups))
+                             + "); give a file or a glob")
+        files = groups[named[0]]
+    return sorted(files, key=lambda f: (_number(f) is None, _number(f) or 0.0, f.name))
 
 
 def detect(path: Path) -> bool:
-    return False
+    """True for a ``.vtk``/``.vtp``/``.vtu``/``.pvd`` file, or a folder/glob of such files."""
+    p = Path(path)
+    if p.is_file():
+        return p.suffix in EXTS + (".pvd",)
+    try:
+        _files(p)
+    except (InputError, OSError):
+        return False
+    return True
+
+
+def _read(path: Path) -> Any:
+    import pyvista as pv
+
+    try:
+        mesh = pv.read(str(path))
+    except Exception as exc:  # vtk raises many kinds
+        raise InputError(path, f"cannot read as VTK: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+    if isinstance(mesh, pv.MultiBlock):
+        blocks = [b for b in mesh if b is not None and b.n_points]
+        if len(blocks) != 1:
+            raise InputError(path, "multi-block VTK files with several particle blocks are not supported")
+        mesh = blocks[0]
+    return mesh
+
+
+def _field_time(mesh: Any) -> float | None:
+    for key in ("TIME", "TimeValue", "time", "Time"):
+        if key in mesh.field_data:
+            arr = np.asarray(mesh.field_data[key]).reshape(-1)
+            if arr.size:
+                return float(arr[0])
+    return None
+
+
+def _log(path: Path) -> Script:
+    """A LAMMPS/LIGGGHTS log or input next to the files (LIGGGHTS dump custom/vtk): dt, boundary."""
+    folder = path if path.is_dir() else path.parent
+    return parse_script(script_candidates(folder)) if folder.is_dir() else Script()
+
+
+def _items(path: Path, opts: dict[str, Any]) -> list[_Item]:
+    dt = opts.get("dt")
+    if dt is None:
+        dt = _log(path).dt
+    if dt is not None and not float(dt) > 0:
+        raise ParameterError(f"dt must be positive, got {dt}")
+    if path.suffix == ".pvd" and path.is_file():
+        try:
+            root = ET.parse(path).getroot()
+        except (ET.ParseError, OSError) as exc:
+            raise InputError(path, f"not a ParaView .pvd collection: {exc}") from None
+        items: list[_Item] = []
+        for ds in root.iter("DataSet"):
+            fname = ds.get("file")
+            if fname is None:
+                continue
+            tv = float(ds.get("timestep", len(items)))
+            items.append(_Item(path.parent / fname, tv, tv))
+        if not items:
+            raise InputError(path, "the .pvd collection lists no data sets")
+        return sorted(items, key=lambda it: it.time)
+    files = _files(path)
+    items = []
+    for f in files:
+        num = _number(f)
+        t = _xml_or_legacy_time(f)
+        if t is None and f.suffix in (".vtp", ".vtu"):
+            t = _field_time(_read(f))  # binary XML: read it (the TIME value is not in plain text)
+        if t is None:
+            t = (num if num is not None else float(len(items))) * (float(dt) if dt is not None else 1.0)
+            t = float(f"{t:.12g}")
+        items.append(_Item(f, t, num))
+    times = [it.time for it in items]
+    if len(set(times)) != len(times):
+        raise InputError(path, "two VTK files give the same time; give dt= or a single file")
+    return sorted(items, key=lambda it: it.time)
+
+
+def _xml_or_legacy_time(f: Path) -> float | None:
+    """TIME field-data value by a cheap text scan (avoids parsing the whole file for list_times)."""
+    try:
+        with open(f, "rb") as fh:
+            head = fh.read(20000)
+    except OSError:
+        return None
+    m = re.search(rb'Name="(?:TIME|TimeValue)"[^>]*>\s*([-+0-9.eE]+)', head)
+    if m:
+        return float(m.group(1))
+    m = re.search(rb"\n(?:TIME|TimeValue) 1 1 \w+\s*\n\s*([-+0-9.eE]+)", head) if f.suffix == ".vtk" else None
+    if m:
+        return float(m.group(1))
+    return None
 
 
 def list_times(path: Path, **options: Any) -> list[float]:
-    raise NotImplementedError
+    """Times of the files of the series (see the module docstring)."""
+    return [it.time for it in _items(Path(path), options)]
 
 
 def read_series(path: Path, times: list[float], **options: Any) -> Iterator[Snapshot]:
-    raise NotImplementedError
+    """One :class:`Snapshot` per requested time (particles only)."""
+    items = _items(Path(path), options)
+    for t in times:
+        cand = [it for it in items if abs(it.time - t) <= 1e-9 * max(abs(t), abs(it.time), 1e-300) or it.time == t]
+        if not cand:
+            raise InputError(path, f"no VTK file at time {t:g}")
+        yield _build(cand[0], options, items)
+
+
+def _array(mesh: Any, key: str, opts: dict[str, Any], path: Path, ncomp: int) -> FloatArray | None:
+    user = (opts.get("arrays") or {}).get(key)
+    names = (user,) if user else ARRAY_NAMES[key]
+    for nm in names:
+        for data in (mesh.point_data, mesh.cell_data if mesh.n_cells == mesh.n_points else {}):
+            if nm in data:
+                a = np.asarray(data[nm], dtype=np.float64)
+                if a.ndim == 1:
+                    a = a[:, None]
+                if a.shape != (mesh.n_points, ncomp):
+                    raise InputError(path, f"array {nm!r} has shape {a.shape}, expected ({mesh.n_points}, {ncomp})")
+                return a if ncomp > 1 else a[:, 0]
+    if user:
+        raise InputError(path, f"no array {user!r} (given for {key!r}); arrays: {', '.join(mesh.point_data.keys())}")
+    return None
+
+
+def _bbox(f: Path) -> FloatArray | None:
+    num = re.findall(r"\d+", f.name)
+    for q in sorted(f.parent.glob("*oundingBox*")):
+        if num and num[-1] not in q.name:
+            continue
+        try:
+            b = _read(q).bounds
+        except InputError:
+            continue
+        return np.array([[b[0], b[2], b[4]], [b[1], b[3], b[5]]], dtype=np.float64)
+    return None
+
+
+def _build(it: _Item, opts: dict[str, Any], items: list[_Item]) -> Snapshot:
+    f = it.path
+    mesh = _read(f)
+    n = int(mesh.n_points)
+    pos = np.asarray(mesh.points, dtype=np.float64).reshape(n, 3).copy()
+    notes: list[str] = []
+    rad = _array(mesh, "radius", opts, f, 1)
+    diam = 2.0 * rad if rad is not None else _array(mesh, "diameter", opts, f, 1)
+    if diam is None:
+        if opts.get("diameter") is None:
+            raise InputError(f, "no radius or diameter point array (give arrays={'radius': NAME} or diameter=)")
+        diam = np.full(n, float(opts["diameter"]))
+    vol = np.pi / 6.0 * diam**3
+    mass = _array(mesh, "mass", opts, f, 1)
+    if mass is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rho = mass / vol
+    else:
+        rho_a = _array(mesh, "density", opts, f, 1)
+        if rho_a is None:
+            if opts.get("density") is None:
+                raise InputError(f, "no mass or density point array (give density=)")
+            rho_a = np.full(n, float(opts["density"]))
+        rho = rho_a
+        mass = rho * vol
+    vel = _array(mesh, "velocity", opts, f, 3)
+    if vel is None:
+        vel = np.zeros((n, 3))
+        notes.append("no velocity array: v = 0")
+    om = _array(mesh, "angular_velocity", opts, f, 3)
+    if om is None:
+        om = np.zeros((n, 3))
+        notes.append("no angular velocity array: omega = 0")
+    idf = _array(mesh, "id", opts, f, 1)
+    ids = idf.astype(np.int64) if idf is not None else np.arange(n, dtype=np.int64)
+    typ = _array(mesh, "type", opts, f, 1)
+    fixed = np.zeros(n, bool)
+    if opts.get("fixed_types") is not None:
+        if typ is None:
+            raise InputError(f, "fixed_types given but the file has no type array")
+        ft = opts["fixed_types"]
+        ft = [ft] if isinstance(ft, int | np.integer) else list(ft)
+        fixed = np.isin(typ.astype(np.int64), np.asarray(ft, np.int64))
+    if opts.get("bounds") is not None:
+        bounds = np.asarray(opts["bounds"], dtype=np.float64).reshape(2, 3)
+    else:
+        bb = _bbox(f)
+        if bb is not None:
+            bounds = bb
+        else:
+            r = float(diam.max()) / 2 if n else 0.0
+            bounds = np.array([pos.min(0) - r, pos.max(0) + r]) if n else np.zeros((2, 3))
+            notes.append("domain = particle extent (no bounds= and no boundingBox file)")
+    per = opts.get("periodic")
+    if per is None:
+        bnd = _log(f).boundary
+        per = tuple(b == "p" for b in bnd) if bnd is not None else (False, False, False)
+    periodic = tuple(bool(x) for x in per)
+    if len(periodic) != 3:
+        raise ParameterError("periodic must be three booleans")
+    L = bounds[1] - bounds[0]
+    for ax in range(3):
+        if periodic[ax] and L[ax] > 0:
+            pos[:, ax] = bounds[0, ax] + np.mod(pos[:, ax] - bounds[0, ax], L[ax])
+    order = np.argsort(ids, kind="stable")
+    particles = Particles(ids[order], pos[order], vel[order], om[order], diam[order], mass[order], rho[order],
+                          fixed[order])
+    meta: dict[str, Any] = {}
+    if typ is not None:
+        meta["types"] = typ[order].astype(np.int64)
+    if _field_time(mesh) is None and opts.get("dt") is None and _log(f).dt is None:
+        meta["time_unit"] = "file number"
+        notes.append("no TIME field data and no dt=: time = the number in the file name")
+    if it.number is not None:
+        meta["file_number"] = it.number
+    known = {nm for names in ARRAY_NAMES.values() for nm in names}
+    meta["per_atom"] = {k: np.asarray(mesh.point_data[k])[order] for k in mesh.point_data.keys() if k not in known}
+    if notes:
+        meta["notes"] = notes
+    snap = Snapshot(time=float(it.time), particles=particles, bounds=bounds, periodic=periodic,  # type: ignore[arg-type]
+                    gravity=None if opts.get("gravity") is None else np.asarray(opts["gravity"], float).reshape(3),
+                    source=str(f), format="vtk", metadata=meta)
+    return snap.validate()

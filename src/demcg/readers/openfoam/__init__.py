@@ -1,21 +1,92 @@
-"""Reader placeholder: this format is not implemented yet (detect() is always False)."""
+"""OpenFOAM reader: ``icoUncoupledKinematicParcelFoam`` / ``basicKinematicCollidingCloud`` output (v1912
+ASCII; v2312 has the same layout apart from ``positions``), serial or decomposed (``processor*/``).
+
+The pair and wall contact forces are not written by OpenFOAM; they are recovered exactly from the
+collision records (tangential overlaps, wall contact vectors), the written state and the model
+coefficients, after undoing the last half kick of the velocities (see :mod:`.forces`).
+
+Options of :func:`list_times` / :func:`read_series`: ``cloud`` (default ``kinematicCloud``) and
+``nsub`` (collision sub-cycles of the written step; default from the solver log, else fitted).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from ...errors import ParameterError
 from ...snapshot import Snapshot
+from .case import FoamCase, find_root
+from .cloud import force_check, read_raw, recover, to_snapshot
+
+__all__ = ["detect", "list_times", "read_series", "read_time", "demo_case", "force_check", "check_forces",
+           "FoamCase", "read_raw", "recover"]
 
 
 def detect(path: Path) -> bool:
-    return False
+    """True for an OpenFOAM case directory with a Lagrangian cloud, its controlDict or a time dir."""
+    try:
+        found = find_root(Path(path))
+        if found is None:
+            return False
+        root, tname = found
+        if tname is not None:
+            return (Path(path) / "lagrangian").is_dir()
+        for parent in [root, *sorted(root.glob("processor*"))[:1]]:
+            for d in parent.iterdir():
+                if d.is_dir() and (d / "lagrangian").is_dir():
+                    try:
+                        float(d.name)
+                    except ValueError:
+                        continue
+                    return True
+        return False
+    except OSError:
+        return False
 
 
-def list_times(path: Path, **options: Any) -> list[float]:
-    raise NotImplementedError
+def _check_opts(options: dict[str, Any]) -> None:
+    unknown = set(options) - {"cloud", "nsub"}
+    if unknown:
+        raise ParameterError(f"unknown option(s) for the OpenFOAM reader: {', '.join(sorted(unknown))}")
 
 
-def read_series(path: Path, times: list[float], **options: Any) -> Iterator[Snapshot]:
-    raise NotImplementedError
+def list_times(path: Path, cloud: str | None = None, **options: Any) -> list[float]:
+    """Output times (directory names as floats) of the time directories holding the cloud [s]."""
+    _check_opts(options)
+    return [e.value for e in FoamCase(path, cloud).times]
+
+
+def read_series(path: Path, times: Sequence[float], cloud: str | None = None, nsub: int | None = None,
+                **options: Any) -> Iterator[Snapshot]:
+    """One snapshot per requested time (matched to the directory names), in the order given."""
+    _check_opts(options)
+    case = FoamCase(path, cloud)
+    entries = [case.entry(t) for t in times]
+    for e in entries:
+        yield to_snapshot(case, e, nsub)
+
+
+def read_time(path: str | Path, time: float | str, cloud: str | None = None, nsub: int | None = None) -> Snapshot:
+    """Read one output time (a float matched to the directory names, or the directory name)."""
+    case = FoamCase(path, cloud)
+    return to_snapshot(case, case.entry(time), nsub)
+
+
+def check_forces(path: str | Path, time: float | str, cloud: str | None = None, nsub: int | None = None,
+                 half_kick: bool = True) -> dict[str, Any]:
+    """Per-parcel recovered force sums (pair + wall) and OpenFOAM's ``f`` at one time.
+
+    Returns a dict: ``sum`` and ``f`` (N, 3) [N], ``rel`` = max|sum - f| / max|f|, ``torque_sum``,
+    ``torque``, ``rel_torque``, ``nsub``, ``nsub_source`` ("log", "fit", "given"), ``dt_s`` [s].
+    """
+    case = FoamCase(path, cloud)
+    return force_check(case, case.entry(time), nsub, half_kick)
+
+
+def demo_case() -> Path:
+    """Path of the bundled demo case (the shared chute trimmed to t = 4.25, 4.5, 4.75, 5 s)."""
+    p = resources.files("demcg") / "data" / "demo_chute"
+    return Path(str(p))

@@ -1,0 +1,246 @@
+"""Fast parser of OpenFOAM ASCII list files (``scalarField``, ``vectorField``, ``labelField``,
+the ``...FieldField`` collision-record files and the ``positions`` / ``coordinates`` cloud files).
+
+foamlib is correct but far too slow on the nested lists of the cloud (tens of seconds for a few
+hundred parcels), so this module strips the parentheses and converts all numbers in one call to
+:func:`numpy.fromstring`; the nested structure of field-fields (``k(e1 .. ek)``, ``k{v}``, ``0()``)
+is recovered afterwards by a small compiled walk over the token counts.
+
+Grammar handled (OpenFOAM ``UList::writeList`` / ``List::writeEntry`` output):
+
+* top level: ``N ( e_1 ... e_N )`` or ``N{e}`` (uniform);
+* entries: numbers, ``(x y z)`` vectors, ``(x y z) celli`` cloud lines, and for field-fields
+  ``k(e1 ... ek)``, ``k{e}`` or the multi-line ``k ( ... )`` form of long sub-lists.
+
+All numbers are parsed with correct rounding (``strtod``), so values are bit-identical to OpenFOAM's.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ...errors import InputError
+
+__all__ = [
+    "FoamListFile",
+    "read_header",
+    "read_list",
+    "read_field_field",
+    "parse_list_body",
+    "parse_field_field_body",
+]
+
+_STRIP = bytes.maketrans(b"(){}", b"    ")
+# field-fields: '{' marks a uniform sub-list; turn it into a 'nan' token the walk recognises
+_STRIP_FF = bytes.maketrans(b"()}", b"   ")
+_HEADER_KV = re.compile(rb"^\s*(\w+)\s+([^;]*);", re.M)
+
+
+@dataclass
+class FoamListFile:
+    """The raw pieces of one OpenFOAM list file.
+
+    Attributes
+    ----------
+    path: the file.
+    header: the ``FoamFile`` header entries (``format``, ``class``, ``object``, ...).
+    count: the list length N written before the body.
+    uniform: True for the ``N{value}`` form.
+    body: the bytes between the outer parentheses (or braces) of the list.
+    """
+
+    path: Path
+    header: dict[str, str]
+    count: int
+    uniform: bool
+    body: bytes
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.body)
+
+
+def _skip_comments(data: bytes, pos: int) -> int:
+    """Index of the first byte at or after ``pos`` that is neither white space nor a comment."""
+    n = len(data)
+    while pos < n:
+        c = data[pos : pos + 1]
+        if c.isspace():
+            pos += 1
+        elif data.startswith(b"//", pos):
+            e = data.find(b"\n", pos)
+            pos = n if e < 0 else e + 1
+        elif data.startswith(b"/*", pos):
+            e = data.find(b"*/", pos + 2)
+            pos = n if e < 0 else e + 2
+        else:
+            break
+    return pos
+
+
+def read_header(data: bytes, path: Path) -> tuple[dict[str, str], int]:
+    """Parse the ``FoamFile { ... }`` header; return its entries and the offset just after it."""
+    pos = _skip_comments(data, 0)
+    if not data.startswith(b"FoamFile", pos):
+        raise InputError(path, "not an OpenFOAM file (no FoamFile header)")
+    a = data.find(b"{", pos)
+    b = data.find(b"}", a)
+    if a < 0 or b < 0:
+        raise InputError(path, "unterminated FoamFile header")
+    hdr = {k.decode(): v.decode().strip().strip('"') for k, v in _HEADER_KV.findall(data[a + 1 : b])}
+    return hdr, b + 1
+
+
+def open_list(path: Path) -> FoamListFile:
+    """Read ``path`` and split it into header, count and list body (no number conversion yet)."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(path, "file is missing") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read: {exc.strerror}") from None
+    hdr, pos = read_header(data, path)
+    fmt = hdr.get("format", "ascii")
+    if fmt != "ascii":
+        raise InputError(path, f"format {fmt} is not supported (only writeFormat ascii); "
+                               "convert with foamFormatConvert or rerun with writeFormat ascii")
+    pos = _skip_comments(data, pos)
+    m = re.compile(rb"(\d+)\s*([({])").match(data, pos)
+    if m is None:
+        if data.startswith(b"(", pos):  # list without a leading size
+            count, opener, start = -1, b"(", pos + 1
+        else:
+            raise InputError(path, "expected a list 'N (...)' or 'N{...}' after the header")
+    else:
+        count, opener, start = int(m.group(1)), m.group(2), m.end()
+    closer = b")" if opener == b"(" else b"}"
+    end = data.rfind(closer)
+    if end < start - 1:
+        raise InputError(path, f"list is not closed with '{closer.decode()}' (truncated file?)")
+    tail = _skip_comments(data, end + 1)
+    if tail < len(data):
+        raise InputError(path, "unexpected text after the end of the list")
+    return FoamListFile(path, hdr, count, opener == b"{", data[start:end])
+
+
+def _fromstring(tb: bytes, path: Path) -> NDArray[np.float64]:
+    """All numbers of ``tb`` (correctly rounded). A bad token raises (numpy >= 2.3) or stops the
+    conversion early (older numpy; the callers' entry-count checks then report the file)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            return np.fromstring(tb, sep=" ")
+        except ValueError:
+            raise InputError(path, "malformed list: a token is not a number") from None
+
+
+def _numbers(body: bytes, table: bytes, path: Path) -> NDArray[np.float64]:
+    tb = body.translate(table)
+    if not tb.strip():
+        return np.zeros(0)
+    return _fromstring(tb, path)
+
+
+def parse_list_body(f: FoamListFile, width: int) -> NDArray[np.float64]:
+    """Numbers of a flat list with ``width`` numbers per entry, shape (N, width).
+
+    ``width`` is 1 for scalar/label fields, 3 for vectors, 4 for ``positions`` lines
+    ``(x y z) celli`` and 7 for ``coordinates`` lines ``(b0 b1 b2 b3) celli tetFacei tetPti``.
+    """
+    arr = _numbers(f.body, _STRIP, f.path)
+    if f.uniform:
+        if arr.size != width:
+            raise InputError(f.path, f"uniform list value has {arr.size} numbers, expected {width}")
+        return np.tile(arr, (max(f.count, 0), 1))
+    n = arr.size // width if f.count < 0 else f.count
+    if arr.size != n * width:
+        raise InputError(f.path, f"list announces {n} entries but holds {arr.size} numbers "
+                                 f"(expected {n * width}: {width} per entry)")
+    return arr.reshape(n, width)
+
+
+def read_list(path: Path, width: int) -> NDArray[np.float64]:
+    """Read a flat list file; see :func:`parse_list_body`."""
+    return parse_list_body(open_list(path), width)
+
+
+@numba.njit(cache=True)
+def _walk(tok: NDArray[np.float64], n: int, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64], int]:
+    """Walk the token stream ``k v.. | k nan v`` of a field-field; return counts, values, error.
+
+    error is 0 on success, else 1 + the index of the bad entry.
+    """
+    counts = np.zeros(n, np.int64)
+    starts = np.zeros(n, np.int64)
+    unif = np.zeros(n, np.bool_)
+    pos = np.int64(0)
+    total = np.int64(0)
+    ntok = tok.shape[0]
+    for e in range(n):
+        if pos >= ntok:
+            return counts, np.zeros((0, width)), e + 1
+        kf = tok[pos]
+        if not (kf >= 0.0) or kf != np.floor(kf):
+            return counts, np.zeros((0, width)), e + 1
+        k = np.int64(kf)
+        counts[e] = k
+        if pos + 1 < ntok and np.isnan(tok[pos + 1]):
+            unif[e] = True
+            starts[e] = pos + 2
+            pos += 2 + width
+        else:
+            starts[e] = pos + 1
+            pos += 1 + k * width
+        if pos > ntok:
+            return counts, np.zeros((0, width)), e + 1
+        total += k
+    if pos != ntok:
+        return counts, np.zeros((0, width)), n + 1
+    vals = np.empty((total, width))
+    row = 0
+    for e in range(n):
+        k = counts[e]
+        s = starts[e]
+        if unif[e]:
+            for r in range(k):
+                for c in range(width):
+                    vals[row + r, c] = tok[s + c]
+        else:
+            for r in range(k):
+                for c in range(width):
+                    vals[row + r, c] = tok[s + r * width + c]
+        row += k
+    return counts, vals, 0
+
+
+def parse_field_field_body(f: FoamListFile, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Counts (N,) and flattened values (sum counts, width) of a ``labelFieldField`` /
+    ``vectorFieldField`` list (``width`` 1 or 3)."""
+    tb = f.body.replace(b"{", b" nan ").translate(_STRIP_FF)
+    tok = _fromstring(tb, f.path) if tb.strip() else np.zeros(0)
+    if f.uniform:  # N{k(...)}: one sub-list repeated
+        counts1, vals1, err = _walk(tok, 1, width)
+        if err:
+            raise InputError(f.path, "malformed uniform sub-list")
+        n = max(f.count, 0)
+        return np.full(n, counts1[0], np.int64), np.tile(vals1, (n, 1))
+    if f.count < 0:
+        raise InputError(f.path, "a list of lists needs its size before '('")
+    counts, vals, err = _walk(tok, f.count, width)
+    if err:
+        where = "after the last entry" if err == f.count + 1 else f"in entry {err - 1}"
+        raise InputError(f.path, f"malformed list of lists {where} (expected {f.count} sub-lists of "
+                                 f"{'labels' if width == 1 else 'vectors'})")
+    return counts, vals
+
+
+def read_field_field(path: Path, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Read a field-field file; see :func:`parse_field_field_body`."""
+    return parse_field_field_body(open_list(path), width)
