@@ -7,6 +7,7 @@ shows the traceback instead.
 
 from __future__ import annotations
 
+import importlib
 import sys
 
 import typer
@@ -19,6 +20,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
 )
 
 _state = {"debug": False}
@@ -42,6 +44,23 @@ def _register_all() -> None:
 _register_all()
 
 
+def _click_types() -> tuple[tuple[type[BaseException], ...], tuple[type[BaseException], ...]]:
+    """Click's usage-error and abort classes (typer >= 0.29 vendors its own copy of click)."""
+    usage: list[type[BaseException]] = []
+    abort: list[type[BaseException]] = []
+    for name in ("typer._click", "click"):
+        try:
+            mod = importlib.import_module(name)
+        except ImportError:
+            continue
+        exc_mod = getattr(mod, "exceptions", None)
+        for target, cls_name in ((usage, "ClickException"), (abort, "Abort")):
+            cls = getattr(exc_mod, cls_name, None)
+            if isinstance(cls, type) and issubclass(cls, BaseException):
+                target.append(cls)
+    return tuple(usage), tuple(abort)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``demcg`` script; returns the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
@@ -62,12 +81,11 @@ def main(argv: list[str] | None = None) -> int:
         code = getattr(exc, "exit_code", getattr(exc, "code", 0))
         return int(code or 0)
     except Exception as exc:  # click usage errors and the like
-        import click
-
-        if isinstance(exc, click.exceptions.ClickException):
-            exc.show()
-            return exc.exit_code
-        if isinstance(exc, click.exceptions.Abort):
+        usage, abort = _click_types()
+        if isinstance(exc, usage):
+            exc.show()  # type: ignore[attr-defined]
+            return int(getattr(exc, "exit_code", 2))
+        if isinstance(exc, abort):
             typer.echo("error: aborted", err=True)
             return 130
         if debug:
