@@ -1,9 +1,326 @@
-"""CLI commands: fields (not implemented yet)."""
+"""CLI commands ``demcg fields`` (VTK fields on a grid or mesh) and ``demcg profile`` (a 1-D CSV profile).
+
+Both read the case with :func:`demcg.readers.read_series` (one snapshot in memory at a time), build a
+kernel and a mesh from the options and call :func:`demcg.api.coarse_grain`; no physics lives here.
+"""
 
 from __future__ import annotations
 
+import itertools
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
 import typer
+
+from .. import readers
+from ..errors import ParameterError
+from ..snapshot import Snapshot
+
+AXES = ("x", "y", "z")
+KERNELS = ("heaviside", "gaussian", "gauss", "lucy", "linear")
+
+
+# ---------------------------------------------------------------------------- option parsing
+def parse_width(text: str | None, snapshot: Snapshot | None = None) -> float | None:
+    """``--width``: metres (``0.005``) or multiples of the mean particle diameter (``1d``, ``2.5d``)."""
+    if text is None:
+        return None
+    s = text.strip().lower()
+    m = re.fullmatch(r"([0-9.eE+-]*)\s*d", s)
+    try:
+        if m:
+            factor = float(m.group(1)) if m.group(1) else 1.0
+            if snapshot is None or snapshot.particles.n == 0:
+                raise ParameterError("--width in particle diameters needs particles in the first snapshot")
+            value = factor * float(np.mean(snapshot.particles.diameter))
+        else:
+            value = float(s)
+    except ValueError:
+        raise ParameterError(f"--width must be a length in metres or a multiple of the mean diameter "
+                             f"(e.g. 0.005 or 1d), got {text!r}") from None
+    if not np.isfinite(value) or value <= 0:
+        raise ParameterError(f"--width must be positive, got {text!r}")
+    return value
+
+
+def parse_grid(text: str) -> tuple[int, int, int]:
+    """``--grid NXxNYxNZ`` -> three positive cell counts."""
+    parts = re.split(r"[xX*,]", text.strip())
+    try:
+        counts = tuple(int(p) for p in parts)
+    except ValueError:
+        raise ParameterError(f"--grid must be NXxNYxNZ (e.g. 20x40x1), got {text!r}") from None
+    if len(counts) != 3:
+        raise ParameterError(f"--grid must give three cell counts NXxNYxNZ, got {text!r}")
+    if any(c <= 0 for c in counts):
+        raise ParameterError(f"--grid is empty: every cell count must be positive, got {text!r}")
+    return counts  # type: ignore[return-value]
+
+
+def parse_vector(text: str | None, option: str) -> np.ndarray | None:
+    """``--lower x,y,z`` -> (3,) floats [m]."""
+    if text is None:
+        return None
+    try:
+        v = np.array([float(p) for p in text.split(",")], dtype=np.float64)
+    except ValueError:
+        raise ParameterError(f"{option} must be three numbers x,y,z, got {text!r}") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ParameterError(f"{option} must be three finite numbers x,y,z, got {text!r}")
+    return v
+
+
+def parse_axes(text: str | None) -> tuple[str, ...]:
+    """``--average x,z`` -> ("x", "z")."""
+    if not text:
+        return ()
+    axes = tuple(a.strip().lower() for a in text.split(",") if a.strip())
+    bad = [a for a in axes if a not in AXES]
+    if bad:
+        raise ParameterError(f"bad axis name {bad[0]!r} in --average; use x, y, z")
+    if len(set(axes)) != len(axes) or len(axes) == 3:
+        raise ParameterError(f"--average must name one or two distinct axes, got {text!r}")
+    return axes
+
+
+def parse_axis(text: str) -> int:
+    """``--axis y`` -> 1."""
+    a = text.strip().lower()
+    if a not in AXES:
+        raise ParameterError(f"bad axis name {text!r}: use x, y or z")
+    return AXES.index(a)
+
+
+def make_kernel(name: str, width: float | None, cutoff: float, mode: str | None) -> Any:
+    """Build the kernel of the ``--kernel/--width/--cutoff/--mode`` options."""
+    from .. import kernels
+
+    key = name.strip().lower()
+    if key not in KERNELS:
+        raise ParameterError(f"unknown kernel {name!r}; use heaviside, gaussian, lucy or linear")
+    if mode is not None and mode not in ("point", "cell"):
+        raise ParameterError(f"--mode must be point or cell, got {mode!r}")
+    if not np.isfinite(cutoff) or cutoff <= 0:
+        raise ParameterError(f"--cutoff must be positive, got {cutoff!r}")
+    m = mode or "point"
+    if key in ("gauss", "gaussian"):
+        if width is None:
+            raise ParameterError("--kernel gaussian needs --width")
+        return kernels.Gaussian(width=width, cutoff=cutoff, mode=m)
+    if key != "heaviside" and width is None:
+        raise ParameterError(f"--kernel {key} needs --width")
+    return kernels.parse_kernel(key, width, m)
+
+
+def uniform_grid(snapshot: Snapshot, lower: np.ndarray | None, upper: np.ndarray | None,
+                 counts: tuple[int, int, int], average: tuple[str, ...]) -> Any:
+    """A :class:`demcg.grid.UniformGrid` on ``[lower, upper]`` (default: the snapshot's domain).
+
+    ``counts`` are taken along the resolved axes; a 2-D snapshot's empty axis is always averaged over
+    the domain thickness.
+    """
+    from ..grid import UniformGrid
+
+    lo = snapshot.lower.copy() if lower is None else np.asarray(lower, dtype=np.float64).copy()
+    hi = snapshot.upper.copy() if upper is None else np.asarray(upper, dtype=np.float64).copy()
+    avg = set(average)
+    if snapshot.dim == 2 and snapshot.empty_axis is not None:
+        avg.add(AXES[snapshot.empty_axis])
+        lo[snapshot.empty_axis] = snapshot.lower[snapshot.empty_axis]
+        hi[snapshot.empty_axis] = snapshot.upper[snapshot.empty_axis]
+    if np.any(hi <= lo):
+        raise ParameterError(f"the grid is empty: lower {lo.tolist()} is not below upper {hi.tolist()}")
+    names = tuple(a for a in AXES if a in avg)
+    shape = tuple(c for a, c in zip(AXES, counts, strict=True) if a not in avg)
+    return UniformGrid(lo, hi, shape, average=names)
+
+
+def vtk_mesh(path: Path) -> Any:
+    """A :class:`demcg.mesh_vtk.Mesh` from any file pyvista reads."""
+    import pyvista as pv
+
+    from ..errors import InputError
+    from ..mesh_vtk import Mesh
+
+    if not path.exists():
+        raise InputError(path, "no such mesh file")
+    try:
+        ds = pv.read(str(path))
+    except Exception as exc:
+        raise InputError(path, f"pyvista cannot read it ({type(exc).__name__})") from None
+    return Mesh(ds)
+
+
+def openfoam_mesh(case: Path) -> Any:
+    """A :class:`demcg.mesh_vtk.OpenFOAMMesh` of the case's own mesh."""
+    from ..mesh_vtk import OpenFOAMMesh
+
+    return OpenFOAMMesh(case)
+
+
+def _peek(series: Iterator[Snapshot], case: Path) -> tuple[Snapshot, Iterator[Snapshot]]:
+    try:
+        first = next(series)
+    except StopIteration:
+        from ..errors import InputError
+
+        raise InputError(case, "no snapshots for the selected times") from None
+    return first, itertools.chain([first], series)
+
+
+def _time_label(t: float) -> str:
+    return f"{t:.10g}".replace("+", "")
+
+
+def _echo(msg: str, quiet: bool) -> None:
+    if not quiet:
+        typer.echo(msg)
+
+
+# ---------------------------------------------------------------------------- commands
+_KERNEL_HELP = "Kernel: heaviside (cell binning, or top-hat with --width), gaussian, lucy, linear."
+_WIDTH_HELP = ("Kernel width in metres (Gaussian standard deviation; Lucy/linear/top-hat radius), "
+               "or in mean particle diameters: 1d, 2.5d.")
+
+
+def fields_command(
+    case: Path = typer.Argument(..., help="Case directory or DEM output file."),
+    output: Path = typer.Option(..., "-o", "--output",
+                                help="Output folder (VTK files), or a .nc file: time-averaged fields as netCDF."),
+    kernel: str = typer.Option("gaussian", "--kernel", "-k", help=_KERNEL_HELP),
+    width: str | None = typer.Option(None, "--width", "-w", help=_WIDTH_HELP),
+    cutoff: float = typer.Option(3.0, "--cutoff", help="Gaussian cutoff in standard deviations."),
+    mode: str | None = typer.Option(None, "--mode", help="Kernel mode: point or cell."),
+    grid: str | None = typer.Option(None, "--grid", help="Uniform grid NXxNYxNZ."),
+    lower: str | None = typer.Option(None, "--lower", help="Grid lower corner x,y,z in m (default: domain)."),
+    upper: str | None = typer.Option(None, "--upper", help="Grid upper corner x,y,z in m (default: domain)."),
+    mesh: Path | None = typer.Option(None, "--mesh", help="Evaluate on the cells of this VTK mesh file."),
+    of_mesh: bool = typer.Option(False, "--openfoam-mesh", help="Evaluate on the OpenFOAM case's mesh."),
+    times: str = typer.Option("latest", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
+    average: str | None = typer.Option(None, "--average", help="Grid axes to average over, e.g. x,z."),
+    sign: str = typer.Option("tension", "--sign", help="Stress sign: tension (Cauchy) or compression."),
+    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
+    time_average: bool = typer.Option(False, "--time-average", help="Write one time-averaged file."),
+    select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+) -> None:
+    """Coarse-grain a DEM case into VTK fields: one file per time plus a .pvd, or one time average.
+
+    With ``-o FILE.nc`` the fields averaged over the selected times go to one netCDF file (xarray).
+    """
+    from ..api import coarse_grain
+    from ..fields import check_names, check_sign
+    from ..writers.vtk import write_pvd
+
+    check_sign(sign)
+    names = check_names(select)
+    n_targets = sum([grid is not None, mesh is not None, of_mesh])
+    if n_targets != 1:
+        raise ParameterError("give exactly one of --grid NXxNYxNZ, --mesh FILE or --openfoam-mesh")
+    if width is not None and not re.fullmatch(r"\s*[0-9.eE+-]*\s*[dD]\s*", width):
+        parse_width(width)  # validate metres early (before reading anything)
+    counts = parse_grid(grid) if grid is not None else None
+    avg_axes = parse_axes(average)
+    if avg_axes and counts is None:
+        raise ParameterError("--average applies to --grid only")
+    lo, hi = parse_vector(lower, "--lower"), parse_vector(upper, "--upper")
+    if mesh is not None and not mesh.is_file():
+        from ..errors import InputError
+
+        raise InputError(mesh, "no such mesh file")
+    make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)  # validate options early
+
+    first, series = _peek(readers.read_series(case, times), case)
+    kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
+    if counts is not None:
+        target = uniform_grid(first, lo, hi, counts, avg_axes)
+    elif mesh is not None:
+        target = vtk_mesh(mesh)
+    else:
+        target = openfoam_mesh(case)
+    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign}
+    if output.suffix.lower() == ".nc":  # one netCDF file: the average over the selected times
+        f = coarse_grain(series, target, kern, progress=not quiet, **kw)
+        path = f.to_netcdf(output)
+        _echo(f"wrote {path} ({f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
+        return
+    output.mkdir(parents=True, exist_ok=True)
+    if time_average:
+        f = coarse_grain(series, target, kern, progress=not quiet, **kw)
+        path = f.to_vtk(output / "fields_mean")
+        _echo(f"wrote {path} ({f.n_snapshots} snapshots averaged)", quiet)
+        return
+    paths: list[Path] = []
+    tlist: list[float] = []
+    for snap in series:
+        f = coarse_grain(snap, target, kern, **kw)
+        paths.append(f.to_vtk(output / f"fields_{_time_label(snap.time)}"))
+        tlist.append(snap.time)
+        _echo(f"wrote {paths[-1]}", quiet)
+    pvd = write_pvd(paths, tlist, output / "fields.pvd")
+    _echo(f"wrote {pvd} ({len(paths)} times)", quiet)
+
+
+def profile_command(
+    case: Path = typer.Argument(..., help="Case directory or DEM output file."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output CSV file."),
+    axis: str = typer.Option("y", "--axis", help="Profile axis: x, y or z (the others are averaged)."),
+    bins: int = typer.Option(50, "--bins", "-n", help="Number of bins along the axis."),
+    range_: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI along the axis, in m."),
+    kernel: str = typer.Option("gaussian", "--kernel", "-k", help=_KERNEL_HELP),
+    width: str | None = typer.Option(None, "--width", "-w", help=_WIDTH_HELP),
+    cutoff: float = typer.Option(3.0, "--cutoff", help="Gaussian cutoff in standard deviations."),
+    mode: str | None = typer.Option(None, "--mode", help="Kernel mode: point or cell."),
+    times: str = typer.Option("latest", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
+    sign: str = typer.Option("tension", "--sign", help="Stress sign: tension (Cauchy) or compression."),
+    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
+    select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+) -> None:
+    """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
+
+    With several times the profile is their time average, with ``_se`` standard-error columns.
+    """
+    from ..api import coarse_grain
+    from ..fields import check_names, check_sign
+
+    check_sign(sign)
+    names = check_names(select)
+    ax = parse_axis(axis)
+    if bins <= 0:
+        raise ParameterError(f"--bins must be a positive number of bins, got {bins}")
+    if range_ is not None and not (np.isfinite(range_[0]) and np.isfinite(range_[1]) and range_[1] > range_[0]):
+        raise ParameterError(f"--range must be LO HI with LO < HI, got {range_[0]:g} {range_[1]:g}")
+    if width is not None and not re.fullmatch(r"\s*[0-9.eE+-]*\s*[dD]\s*", width):
+        parse_width(width)
+    make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)
+
+    first, series = _peek(readers.read_series(case, times), case)
+    kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
+    if first.dim == 2 and first.empty_axis == ax:
+        raise ParameterError(f"--axis {AXES[ax]} is the empty axis of this 2-D case")
+    lo, hi = first.lower.copy(), first.upper.copy()
+    if range_ is not None:
+        lo[ax], hi[ax] = range_
+    counts = [1, 1, 1]
+    counts[ax] = bins
+    others = tuple(a for k, a in enumerate(AXES) if k != ax)
+    target = uniform_grid(first, lo, hi, (counts[0], counts[1], counts[2]), others)
+    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign}
+    next(series)  # the first snapshot again
+    second = next(series, None)
+    if second is None:  # one time: a plain profile, no standard errors
+        f = coarse_grain(first, target, kern, **kw)
+    else:
+        f = coarse_grain(itertools.chain([first, second], series), target, kern, progress=not quiet, **kw)
+    path = f.to_csv(output)
+    _echo(f"wrote {path} ({bins} bins, {f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to the app."""
+    """Add ``fields`` and ``profile`` to the app."""
+    app.command("fields")(fields_command)
+    app.command("profile")(profile_command)

@@ -1,0 +1,109 @@
+"""Streaming time (or ensemble) averages of coarse-grained fields, with standard errors.
+
+:class:`TimeAverager` takes one :class:`~demcg.engine.sums.Sums` per snapshot and holds only
+
+* the running total of the sums (the mean fields are derived from the averaged sums, as MercuryCG's
+  ``-timeaverage`` does: velocity and kinetic stress from the averaged density, momentum and momentum
+  flux), and
+* Welford's running mean and sum of squared deviations of each requested *derived* field, for its
+  standard error across snapshots ``std(ddof=1) / sqrt(n)``.
+
+Memory is bounded: a few arrays of the mesh size, whatever the number of snapshots. With ``n = 1``
+the standard errors are NaN (undefined), never 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .engine.sums import Sums
+from .errors import ParameterError
+from .fields import check_names, check_sign, derive
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["TimeAverager"]
+
+#: fields without a standard error (booleans)
+_NO_SE = frozenset({"occupied"})
+
+
+class TimeAverager:
+    """Accumulate per-snapshot sums; give the averaged sums and the standard errors of derived fields.
+
+    Parameters
+    ----------
+    n_cells:
+        Number of evaluation points of the mesh.
+    dim, empty_axis:
+        Dimension of the simulation and its unsolved axis (2-D), for the derived fields.
+    sign:
+        "tension" or "compression" (the standard errors do not depend on it).
+    names:
+        Derived fields whose standard errors to keep (default all).
+    """
+
+    def __init__(
+        self,
+        n_cells: int,
+        *,
+        dim: int = 3,
+        empty_axis: int | None = None,
+        sign: str = "tension",
+        names: Iterable[str] | None = None,
+    ) -> None:
+        self.n_cells = int(n_cells)
+        self.dim = int(dim)
+        self.empty_axis = empty_axis if dim == 2 else None
+        self.sign = check_sign(sign)
+        self.names = tuple(n for n in check_names(names) if n not in _NO_SE)
+        self.n = 0
+        self.times: list[float] = []
+        self._total = Sums.zeros(self.n_cells)
+        self._mean: dict[str, FloatArray] = {}
+        self._m2: dict[str, FloatArray] = {}
+
+    def add(self, sums: Sums, time: float | None = None, dim: int | None = None) -> None:
+        """Add one snapshot's sums (``dim``, when given, must match the first snapshot's)."""
+        if sums.n_cells != self.n_cells:
+            raise ParameterError(f"sums have {sums.n_cells} cells, the average has {self.n_cells}")
+        if dim is not None and int(dim) != self.dim:
+            raise ParameterError(f"cannot average a {dim}-D snapshot with {self.dim}-D ones")
+        self._total += sums
+        derived = derive(sums, self.dim, self.empty_axis, self.sign)
+        self.n += 1
+        for name in self.names:
+            x = np.asarray(derived[name], dtype=np.float64)
+            if self.n == 1:
+                self._mean[name] = x.copy()
+                self._m2[name] = np.zeros_like(x)
+                continue
+            delta = x - self._mean[name]
+            self._mean[name] += delta / self.n
+            self._m2[name] += delta * (x - self._mean[name])
+        if time is not None:
+            self.times.append(float(time))
+
+    def mean_sums(self) -> Sums:
+        """The averaged sums (total / n)."""
+        if self.n == 0:
+            raise ParameterError("no snapshots to average")
+        return self._total.scaled(1.0 / self.n)
+
+    def mean_of_derived(self) -> dict[str, FloatArray]:
+        """Arithmetic mean across snapshots of each per-snapshot derived field (not the reported mean)."""
+        return {k: v.copy() for k, v in self._mean.items()}
+
+    def standard_errors(self) -> dict[str, FloatArray]:
+        """``std(ddof=1)/sqrt(n)`` of each per-snapshot derived field; NaN when ``n < 2``."""
+        if self.n < 2:
+            return {k: np.full_like(v, np.nan) for k, v in self._mean.items()}
+        return {k: np.sqrt(np.maximum(m2, 0.0) / (self.n - 1) / self.n) for k, m2 in self._m2.items()}
+
+    def state(self) -> dict[str, Any]:
+        """A summary (number of snapshots and times) for metadata."""
+        return {"n_snapshots": self.n, "times": list(self.times)}
