@@ -13,7 +13,12 @@ Units are SI throughout; stress is the Cauchy stress (tension-positive) unless `
 
 from __future__ import annotations
 
+from .api import coarse_grain
 from .errors import DemcgError, InputError, ParameterError
+from .fields import Fields
+from .grid import UniformGrid
+from .kernels import Gaussian, Heaviside, Linear, Lucy
+from .mesh_vtk import Mesh, OpenFOAMMesh
 from .readers import list_times, read, read_series
 from .snapshot import Contacts, Particles, Snapshot, Walls
 
@@ -30,5 +35,14 @@ __all__ = [
     "read",
     "read_series",
     "list_times",
+    "coarse_grain",
+    "Fields",
+    "UniformGrid",
+    "Mesh",
+    "OpenFOAMMesh",
+    "Heaviside",
+    "Gaussian",
+    "Lucy",
+    "Linear",
     "__version__",
 ]

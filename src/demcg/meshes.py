@@ -56,3 +56,16 @@ class MeshBase(ABC):
     @abstractmethod
     def deposit(self, snapshot: Snapshot, kernel: Any, contacts: str = "line") -> Sums:
         """Kernel-weighted sums of ``snapshot`` on this mesh (see :mod:`demcg.engine.sums`)."""
+
+
+def __getattr__(name: str) -> Any:
+    # the concrete meshes live in their own modules; re-exported here lazily (they import MeshBase)
+    if name == "UniformGrid":
+        from .grid import UniformGrid
+
+        return UniformGrid
+    if name in ("Mesh", "OpenFOAMMesh"):
+        from . import mesh_vtk
+
+        return getattr(mesh_vtk, name)
+    raise AttributeError(name)
