@@ -64,7 +64,6 @@ else
 fi
 
 # -------------------------------------------------------------------------------------------- demcg
-# LEAD: finalise these commands (options and output names) once the CLI is frozen.
 mkdir -p "$OUT_DIR"
 if ! command -v demcg >/dev/null 2>&1; then
     echo "error: demcg not on PATH (pip install -e . in the repository root)" >&2
@@ -81,6 +80,9 @@ demcg profile "$CASE" --times "$TIMES" --axis y --bins 100 --kernel gaussian --w
 # Bagnold fit u_x = A [h^1.5 - (h - y)^1.5] + U_min above the base of the flowing layer (y = 3 d = 0.015 m:
 # the corrugation and the 2-3 static layers below); h from the density profile; also writes
 # out/profile_y_bagnold.png
-demcg fit bagnold "$OUT_DIR/profile_y.csv" --base 0.015 --json > "$OUT_DIR/bagnold.json"
+# the raw particle velocities averaged in the same slabs (the paper's "DEM" curve of Fig. 3b)
+demcg particle-profile "$CASE" --times "$TIMES" --axis y --bins 100 -o "$OUT_DIR/particles_y.csv"
+demcg fit bagnold "$OUT_DIR/profile_y.csv" --base 0.015 --raw "$OUT_DIR/particles_y.csv" --json \
+    > "$OUT_DIR/bagnold.json"
 set +x
 echo "== outputs in $OUT_DIR"

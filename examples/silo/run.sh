@@ -64,7 +64,6 @@ else
 fi
 
 # -------------------------------------------------------------------------------------------- demcg
-# LEAD: finalise these commands (options and output names) once the CLI is frozen.
 mkdir -p "$OUT_DIR"
 if ! command -v demcg >/dev/null 2>&1; then
     echo "error: demcg not on PATH (pip install -e . in the repository root)" >&2

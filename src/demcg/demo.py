@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .analysis.binning import binned_particle_mean
 from .analysis.fits import BagnoldFit, fit_bagnold
 from .api import coarse_grain
 from .grid import UniformGrid
@@ -59,26 +60,6 @@ class DemoResult:
         }
 
 
-def raw_binned_velocity(case: Path, times: list[float], lower: float, upper: float, bins: int,
-                        axis: int = 1, component: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Particle velocities averaged in depth bins, pooled over ``times`` (the paper's DEM curve).
-
-    Returns bin centres [m], the mean velocity component [m/s] (NaN in empty bins) and the counts.
-    """
-    edges = np.linspace(lower, upper, bins + 1)
-    total = np.zeros(bins)
-    count = np.zeros(bins)
-    for snap in read_series(case, times):
-        y = snap.particles.position[:, axis]
-        k = np.clip(np.searchsorted(edges, y, side="right") - 1, 0, bins - 1)
-        inside = (y >= lower) & (y < upper)
-        np.add.at(total, k[inside], snap.particles.velocity[inside, component])
-        np.add.at(count, k[inside], 1.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
-    return 0.5 * (edges[1:] + edges[:-1]), mean, count
-
-
 def run_demo(outdir: str | Path = "demcg-demo", case: str | Path | None = None, progress: bool = True,
              plots: bool = True) -> DemoResult:
     """Run the demo chain on ``case`` (default: the bundled chute) and write everything into ``outdir``."""
@@ -115,7 +96,8 @@ def run_demo(outdir: str | Path = "demcg-demo", case: str | Path | None = None, 
     res.mass_error = abs(cg_mass - total_mass) / total_mass
 
     # 3. raw particle velocities binned by depth
-    yc, ux, n = raw_binned_velocity(case_p, times, lo[1], hi[1], ny)
+    yc, vel, n = binned_particle_mean(read_series(case_p, times), lo[1], hi[1], ny, axis=1)
+    ux = vel[:, 0]
     raw_csv = write_table(out / "raw_particles_y.csv",
                           [("y", yc, "m"), ("u_x", ux, "m/s"), ("n", n, "1")],
                           {"source": str(case_p), "times": ",".join(f"{t:g}" for t in times),

@@ -35,9 +35,9 @@ def _root(
 
 
 def _register_all() -> None:
-    from . import demo, fields, fit, info, rheology
+    from . import demo, fields, fit, info, particles, rheology
 
-    for mod in (info, fields, fit, demo, rheology):
+    for mod in (info, fields, particles, fit, demo, rheology):
         mod.register(app)
 
 
