@@ -64,14 +64,17 @@ def grids(snap: Snapshot, c: float) -> dict[str, UniformGrid]:
     }
 
 
-def timed(grid: UniformGrid, snap: Snapshot, k: Kernel) -> tuple[float, float, object]:
+def timed(grid: UniformGrid, snap: Snapshot, k: Kernel) -> tuple[float, float, float, object]:
+    """Wall time [s], CPU time of all threads [s], peak numpy memory [MB] and the sums."""
     tracemalloc.start()
+    c0 = time.process_time()
     t0 = time.perf_counter()
     s = grid.deposit(snap, k)
     dt = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     peak = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
-    return dt, peak, s
+    return dt, cpu, peak, s
 
 
 def reference_gauss(snap: Snapshot, grid: UniformGrid, w: float, chunk: int = 500) -> tuple[np.ndarray, np.ndarray]:
@@ -141,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
             g.deposit(small, k)
     results: dict[tuple[str, str], list[tuple[int, float]]] = {}
     print(f"{'N':>8} {'contacts':>9} {'kernel':<34} {'mesh':<20} {'cells':>9} {'s/snapshot':>10} "
-          f"{'numpy peak MB':>13}")
+          f"{'cpu s':>8} {'numpy peak MB':>13}")
     ref_stats = None
     for n in sizes:
         snap = packing(n)
@@ -149,10 +152,10 @@ def main(argv: list[str] | None = None) -> int:
             for gname, g in grids(snap, k.support).items():
                 if args.meshes != "all" and gname[:2].lower() not in args.meshes.lower().split(","):
                     continue
-                dt, peak, s = timed(g, snap, k)
-                results.setdefault((k.name, gname), []).append((snap.particles.n, dt))
+                dt, cpu, peak, s = timed(g, snap, k)
+                results.setdefault((k.name, gname), []).append((snap.particles.n, cpu))
                 print(f"{snap.particles.n:>8} {snap.contacts.n:>9} {k.name:<34} {gname:<20} {g.n_cells:>9} "
-                      f"{dt:>10.3f} {peak:>13.0f}", flush=True)
+                      f"{dt:>10.3f} {cpu:>8.3f} {peak:>13.0f}", flush=True)
                 if (not args.no_reference and n == args.reference_size and gname.startswith("3D")
                         and isinstance(k, Gaussian) and k.mode == "point"):
                     t0 = time.perf_counter()
@@ -161,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
                     err_r = np.abs(rho - s.mass).max() / rho.max()
                     err_s = np.abs(sig - s.contact_stress).max() / np.abs(sig).max()
                     ref_stats = (snap.particles.n, tref, dt, err_r, err_s)
-    print("\nscaling exponent b in t ~ N^b (fit over the sizes run):")
+    print("\nscaling exponent b in cpu time ~ N^b (fit over the sizes run):")
     for (kn, gname), pts in results.items():
         if len(pts) >= 2:
             x = np.log([p[0] for p in pts])

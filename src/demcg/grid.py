@@ -16,6 +16,12 @@ converts, and :meth:`UniformGrid.to_pyvista` does it for the arrays it is given.
 Periodic axes of the snapshot wrap the kernel (images), also for contacts whose branch crosses the
 periodic face. A 2-D snapshot (``snap.dim == 2``) is always averaged along its empty axis: the grid must
 have one cell there spanning the domain thickness, and fields are per volume using that thickness.
+
+Validation (:class:`~demcg.errors.ParameterError`): cell counts < 1, ``upper <= lower``, a kernel whose
+support exceeds half a periodic length (``2 c > L``), a grid that does not overlap the particles.
+
+Cost: O(items x cells inside the kernel support), memory O(items + 47 float64 per cell); measured
+timings and the point-mode conservation error are in ``benchmarks/README.md``.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ParameterError
-from ..snapshot import Snapshot
+from ..snapshot import Snapshot, minimum_image
 from .sums import Sums
 
 FloatArray = NDArray[np.float64]
@@ -167,7 +167,6 @@ def prepare_items(snap: Snapshot, contacts: str = "line", exclude_fixed: bool = 
     wpos = pos[wi]
     if bnd_p.shape[0]:
         # branch from the contact point to the free particle, minimum image
-        from ..snapshot import minimum_image
         bb = minimum_image(bnd_p - bnd_c, snap.period, snap.periodic)
         wpos = np.concatenate([wpos, bnd_p])
         wf = np.concatenate([wf, bnd_f])

@@ -109,6 +109,21 @@ def cdf1(kind: int, u: float, c: float, w: float) -> float:
 
 
 @njit(cache=True)
+def cdf1p(p: np.ndarray, u: float) -> float:
+    """:func:`cdf1` with the Gaussian normalisation taken from ``p[10]`` (one erf per call)."""
+    kind = int(p[0])
+    c = p[2]
+    if kind == KIND_GAUSS:
+        if u >= c:
+            return 0.5
+        if u <= -c:
+            return -0.5
+        w = p[3]
+        return p[10] * SQRT_PI_2 * w * math.erf(u / (SQRT2 * w))
+    return cdf1(kind, u, c, p[3])
+
+
+@njit(cache=True)
 def axis_profile1(p: np.ndarray, u: float) -> float:
     """Normalised 1-D per-axis kernel of cell mode at offset u [1/m]."""
     c = p[2]

@@ -149,14 +149,18 @@ def _point_item(y0: float, y1: float, y2: float, row: int, vals: np.ndarray, ch0
             i0, i1 = _axis_range(y[k], y[k], c, glo[k], gh[k], gn[k])
             ibuf[k, 0] = i0
             ibuf[k, 1] = i1
+            if method == M_CELL:
+                f_prev = kf.cdf1p(p, glo[k] + i0 * gh[k] - y[k])
+                for i in range(i0, i1 + 1):
+                    f_next = kf.cdf1p(p, glo[k] + (i + 1) * gh[k] - y[k])
+                    buf[k, 1, i - i0] = (f_next - f_prev) / gh[k]
+                    f_prev = f_next
+                continue
             for i in range(i0, i1 + 1):
-                if method == M_CELL:
-                    buf[k, 1, i - i0] = kf.cell_factor(p, y[k], glo[k] + i * gh[k], glo[k] + (i + 1) * gh[k])
-                else:
-                    u = glo[k] + (i + 0.5) * gh[k] - y[k]
-                    buf[k, 0, i - i0] = u * u
-                    if method == M_POINT_GAUSS:
-                        buf[k, 1, i - i0] = math.exp(-0.5 * u * u / (w * w))
+                u = glo[k] + (i + 0.5) * gh[k] - y[k]
+                buf[k, 0, i - i0] = u * u
+                if method == M_POINT_GAUSS:
+                    buf[k, 1, i - i0] = math.exp(-0.5 * u * u / (w * w))
         else:
             ibuf[k, 0] = 0
             ibuf[k, 1] = 0
@@ -303,8 +307,11 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
                     buf[k, q, 0] = 1.0
                     continue
                 yk = a[k] + xs[q] * e[k]
+                f_prev = kf.cdf1p(p, glo[k] + i0 * gh[k] - yk)
                 for i in range(i0, ibuf[k, 1] + 1):
-                    buf[k, q, i - i0] = kf.cell_factor(p, yk, glo[k] + i * gh[k], glo[k] + (i + 1) * gh[k])
+                    f_next = kf.cdf1p(p, glo[k] + (i + 1) * gh[k] - yk)
+                    buf[k, q, i - i0] = (f_next - f_prev) / gh[k]
+                    f_prev = f_next
         fxy = np.empty(nq)
         for i in range(ibuf[0, 0], ibuf[0, 1] + 1):
             ia = i - ibuf[0, 0]
