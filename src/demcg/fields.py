@@ -346,6 +346,10 @@ class Fields:
         self._data = derive(sums, self.dim, self.empty_axis, self.sign)
         self.se: dict[str, NDArray[Any]] = {k: np.asarray(v) for k, v in (se or {}).items()
                                              if k in self.variables}
+        #: kernel-gradient sums (:class:`demcg.analysis.rheology.GradientSums`) when computed, else None
+        self.gradients: Any = None
+        #: standard errors across snapshots of gamma_dot, I, mu (set by ``coarse_grain_rheology``)
+        self.rheology_se: dict[str, NDArray[Any]] = {}
 
     # ------------------------------------------------------------------ access
     @property
@@ -409,6 +413,15 @@ class Fields:
         if with_se:
             names += [f"{n}_se" for n in self.variables if n in self.se]
         return names
+
+    def rheology(self, **kwargs: Any) -> xarray.Dataset:
+        """Velocity gradient, strain rate, shear rate, inertial number I and friction mu as xarray.
+
+        See :func:`demcg.analysis.rheology.rheology` (keywords ``d``, ``rho_p``, ``shear``, ``gradients``).
+        """
+        from .analysis.rheology import rheology
+
+        return rheology(self, **kwargs)
 
     # ------------------------------------------------------------------ outputs
     def to_xarray(self) -> xarray.Dataset:

@@ -1,9 +1,254 @@
-"""CLI commands: rheology (not implemented yet)."""
+"""CLI commands: ``demcg rheology`` (profile CSV with gamma_dot, I, mu), ``demcg scan-width`` (kernel-width
+plateau) and ``demcg write-openfoam`` (fields into the case's time directories on its own mesh).
+
+The physics lives in :mod:`demcg.analysis.rheology`, :mod:`demcg.analysis.widthscan` and
+:mod:`demcg.writers.openfoam`; this module parses options.
+"""
 
 from __future__ import annotations
 
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
 import typer
+
+from ..errors import ParameterError
+
+AXES = ("x", "y", "z")
+_WIDTH_HELP = ("Gaussian standard deviation (or Lucy/linear radius) in metres, or in mean particle "
+               "diameters: 1d, 0.5d.")
+
+
+def _echo(msg: str, quiet: bool) -> None:
+    if not quiet:
+        typer.echo(msg)
+
+
+def rheology_command(
+    case: Path = typer.Argument(..., help="Case directory or DEM output file."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output profile CSV."),
+    axis: str = typer.Option("y", "--axis", help="Profile axis (the other two are averaged)."),
+    bins: int | None = typer.Option(None, "--bins", "-n", help="Bins along the axis (default: spacing w/4)."),
+    range_: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI along the axis [m]."),
+    kernel: str = typer.Option("gaussian", "--kernel", "-k", help="gaussian, lucy, linear (analytic gradient) "
+                               "or heaviside (finite differences)."),
+    width: str = typer.Option("1d", "--width", "-w", help=_WIDTH_HELP),
+    cutoff: float = typer.Option(5.0, "--cutoff", help="Gaussian cutoff in standard deviations (5: the "
+                                 "analytic gradient misses < 1e-4 of the cutoff shell; 3 gives a 2.7 % low bias)."),
+    times: str = typer.Option("all", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
+    shear: str = typer.Option("xy", "--shear", help="Shear component for mu_<ab> = |sigma_ab|/p (chute: xy)."),
+    mu_from: str = typer.Option("tau", "--mu", help="What the mu column holds: tau (tau/p) or the --shear "
+                                "component (|sigma_ab|/p)."),
+    d: float | None = typer.Option(None, "--d", help="Particle diameter for I [m] (default: local d_mean)."),
+    rho_p: float | None = typer.Option(None, "--rho-p", help="Particle density for I (default: rho/phi)."),
+    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+) -> None:
+    """Time-averaged depth profile with shear rate, inertial number and friction, as CSV for ``demcg fit mui``.
+
+    Columns: the usual profile fields, then gamma_dot, I, mu (tau/p or |sigma_ab|/p, see --mu), mu_tau,
+    mu_<ab>, rho_p, d and standard errors gamma_dot_se, I_se, mu_se across snapshots.
+    """
+    from .. import readers
+    from ..analysis.rheology import coarse_grain_rheology, write_rheology_csv
+    from ..grid import UniformGrid
+    from .fields import make_kernel, parse_axis, parse_width
+
+    ax = parse_axis(axis)
+    if mu_from not in ("tau", shear):
+        raise ParameterError(f"--mu must be tau or the --shear component ({shear}), got {mu_from!r}")
+    if bins is not None and bins <= 0:
+        raise ParameterError(f"--bins must be positive, got {bins}")
+    it = iter(readers.read_series(case, times))
+    first = next(it, None)
+    if first is None:
+        raise ParameterError(f"{case}: no snapshots for --times {times}")
+    w = parse_width(width, first)
+    kern = make_kernel(kernel, w, cutoff, None)
+    lo, hi = first.lower.copy(), first.upper.copy()
+    if range_ is not None:
+        if not (math.isfinite(range_[0]) and math.isfinite(range_[1]) and range_[1] > range_[0]):
+            raise ParameterError("--range must be LO HI with LO < HI")
+        lo[ax], hi[ax] = range_
+    n = bins if bins is not None else max(8, int(math.ceil((hi[ax] - lo[ax]) / (0.25 * float(w or 1.0)))))
+    shape = [1, 1, 1]
+    shape[ax] = n
+    grid = UniformGrid(lo, hi, shape, average=tuple(a for k, a in enumerate(AXES) if k != ax))
+
+    def chain() -> Any:
+        yield first
+        yield from it
+
+    f = coarse_grain_rheology(chain(), grid, kern, contacts=contacts, progress=not quiet, d=d, rho_p=rho_p)
+    path = write_rheology_csv(f, output, shear=shear, mu_from=mu_from, d=d, rho_p=rho_p)
+    _echo(f"wrote {path} ({n} bins, {f.n_snapshots} snapshots, gradient: "
+          f"{'analytic' if f.gradients is not None else 'finite-difference'})", quiet)
+
+
+def scan_width_command(
+    case: Path = typer.Argument(..., help="Case directory or DEM output file."),
+    output: Path = typer.Option(Path("widthscan"), "-o", "--output", help="Output folder."),
+    axis: str = typer.Option("y", "--axis", help="Profile axis (the other two are averaged)."),
+    times: str = typer.Option("all", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
+    widths: str | None = typer.Option(None, "--widths", help="LO:HI[:N] (geometric; default 0.25d:4d, sqrt2 steps) "
+                                      "or a comma list; metres or multiples of d."),
+    fields: str = typer.Option("rho,u_x,p", "--fields", help="Profile fields compared (u_x: a component)."),
+    tol: float = typer.Option(0.02, "--tol", help="Relative change per width step that counts as flat."),
+    margin: str | None = typer.Option(None, "--margin", help="Bulk = this far inside the bed (m or d; default 2d)."),
+    range_: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI along the axis [m]."),
+    bins: int | None = typer.Option(None, "--bins", help="Bins (default: spacing = smallest width / 2)."),
+    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the result."),
+) -> None:
+    """Gaussian profiles for widths d/4..4d; the plateau where they stop depending on w, and a suggested width.
+
+    Writes OUTPUT/widthscan.json, OUTPUT/widthscan.csv (change per step), OUTPUT/widthscan_profiles.csv
+    (the profiles at every width) and OUTPUT/widthscan.png.
+    """
+    from .. import readers
+    from ..analysis.widthscan import parse_widths, plot_width_scan, scan_widths
+    from ..writers.csv import write_table
+
+    if axis not in AXES:
+        raise ParameterError(f"--axis must be x, y or z, got {axis!r}")
+    names = [s.strip() for s in fields.split(",") if s.strip()]
+    it = iter(readers.read_series(case, times))
+    first = next(it, None)
+    if first is None:
+        raise ParameterError(f"{case}: no snapshots for --times {times}")
+    if first.particles.n == 0:
+        raise ParameterError(f"{case}: no particles in the first snapshot")
+    d = float(np.mean(first.particles.diameter))
+    w = parse_widths(widths, d)
+    mg = None
+    if margin is not None:
+        mg = float(parse_widths(f"{margin},{margin},{margin}", d)[0])
+
+    def chain() -> Any:
+        yield first
+        yield from it
+
+    lo, hi = (None, None) if range_ is None else range_
+    scan = scan_widths(chain(), w, axis=axis, d=d, names=names, tol=tol, margin=mg, lower=lo, upper=hi,
+                       bins=bins, contacts=contacts)
+    output.mkdir(parents=True, exist_ok=True)
+    summary = scan.to_dict()
+    png = plot_width_scan(scan, output / "widthscan.png")
+    summary["plot"] = str(png)
+    from ..writers.atomic import atomic_open
+
+    with atomic_open(output / "widthscan.json") as fh:
+        fh.write(json.dumps(summary, indent=2) + "\n")
+    mid = np.sqrt(scan.widths[:-1] * scan.widths[1:])
+    cols: list[tuple[str, Any, str]] = [("w_from", scan.widths[:-1], "m"), ("w_to", scan.widths[1:], "m"),
+                                        ("w_mid_over_d", mid / d, "1")]
+    cols += [(f"change_{k}", v, "1") for k, v in scan.changes.items()]
+    cols.append(("metric", scan.metric, "1"))
+    write_table(output / "widthscan.csv", cols, {"d": d, "tol": tol, "axis": axis,
+                                                  "n_snapshots": scan.n_snapshots})
+    pcols: list[tuple[str, Any, str]] = [(axis, scan.coord, "m"), ("bulk", scan.bulk.astype(float), "1")]
+    for n, prof in scan.profiles.items():
+        pcols += [(f"{n}_w{scan.widths[k] / d:.4g}d", prof[k], "SI") for k in range(scan.widths.size)]
+    write_table(output / "widthscan_profiles.csv", pcols, {"d": d, "axis": axis, "n_snapshots": scan.n_snapshots})
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+        return
+    for k in range(scan.metric.size):
+        _echo(f"w {scan.widths[k] / d:6.3g}d -> {scan.widths[k + 1] / d:6.3g}d: max change {scan.metric[k]:.4f} "
+              + " ".join(f"{n}={scan.changes[n][k]:.4f}" for n in scan.changes), quiet)
+    if scan.plateau is None:
+        step = summary["min_change_step_over_d"]
+        typer.echo(f"no plateau: every width step changes the bulk profiles by more than {tol:g} (smallest "
+                   f"change {summary['min_change']:.3g} from {step[0]:.3g}d to {step[1]:.3g}d; raise --tol or "
+                   "leave out fields that are pure noise, e.g. u_x of a static bed)")
+    else:
+        p0, p1 = scan.plateau
+        opened = summary["plateau_open"]
+        note = " (reaches the scan's end: widen --widths)" if any(opened) else ""
+        typer.echo(f"plateau: w = {p0:.4g} .. {p1:.4g} m ({p0 / d:.3g}d .. {p1 / d:.3g}d){note}; "
+                   f"suggested width {scan.suggested:.4g} m = {scan.suggested / d:.3g}d")  # type: ignore[operator]
+    _echo(f"wrote {output / 'widthscan.json'}, {output / 'widthscan.csv'}, {png}", quiet)
+
+
+def write_openfoam_command(
+    case: Path = typer.Argument(..., help="OpenFOAM case directory (its own mesh is used)."),
+    times: str = typer.Option("latest", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
+    kernel: str = typer.Option("gaussian", "--kernel", "-k", help="heaviside (cell binning), gaussian, lucy, linear."),
+    width: str | None = typer.Option("1d", "--width", "-w", help=_WIDTH_HELP + " Ignored for heaviside binning."),
+    cutoff: float = typer.Option(3.0, "--cutoff", help="Gaussian cutoff in standard deviations (use 5 with "
+                                 "--rheology: with 3 the analytic gradient is ~8 % low in 3-D)."),
+    fields: str = typer.Option("rho,phi,u,p,sigma", "--fields", help="demcg fields to write."),
+    rheology: bool = typer.Option(False, "--rheology", help="Also write gamma_dot, I, mu (smooth kernels)."),
+    suffix: str = typer.Option(".cg", "--suffix", help="Appended to the OpenFOAM names (U.cg, rho.cg, ...)."),
+    time_average: bool = typer.Option(False, "--time-average", help="Average the selected times into one directory."),
+    time_dir: str | None = typer.Option(None, "--time-dir", help="Time directory for --time-average (default: last)."),
+    with_se: bool = typer.Option(False, "--se", help="With --time-average, also write <name>_se standard errors."),
+    boundary: str = typer.Option("calculated", "--boundary", help="Ordinary patches: calculated or zeroGradient."),
+    full_tensor: bool = typer.Option(False, "--full-tensor", help="Stress as volTensorField (9 comps)."),
+    sign: str = typer.Option("tension", "--sign", help="Stress sign: tension (Cauchy) or compression."),
+    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+) -> None:
+    """Coarse-grain on the case's own mesh and write vol*Fields (rho.cg, U.cg, p.cg, sigma.cg, ...) into
+    its time directories (one per snapshot, or one time average)."""
+    from .. import readers
+    from ..analysis.rheology import coarse_grain_rheology, rheology_arrays
+    from ..fields import check_names, check_sign
+    from ..mesh_vtk import OpenFOAMMesh
+    from ..writers.openfoam import write_openfoam
+    from .fields import make_kernel, parse_width
+
+    check_sign(sign)
+    names = list(check_names(fields))
+    mesh = OpenFOAMMesh(case)
+    it = iter(readers.read_series(case, times))
+    first = next(it, None)
+    if first is None:
+        raise ParameterError(f"{case}: no snapshots for --times {times}")
+    binning = kernel.strip().lower() in ("heaviside", "cells", "bin")
+    kern = make_kernel(kernel, None if binning else parse_width(width, first), cutoff, None)
+
+    def chain() -> Any:
+        yield first
+        yield from it
+
+    def write(f: Any, tdir: Any) -> list[Path]:
+        extra = None
+        if rheology:
+            r = rheology_arrays(f)
+            extra = {k: r[k] for k in ("gamma_dot", "I", "mu")}
+        return write_openfoam(f, case, time=tdir, names=names, suffix=suffix, symmetric=not full_tensor,
+                              boundary=boundary, extra=extra, with_se=with_se)
+
+    if rheology and binning:
+        raise ParameterError("--rheology needs a smooth kernel (gaussian, lucy, linear) on an OpenFOAM mesh")
+    if time_average:
+        f = coarse_grain_rheology(chain(), mesh, kern, sign=sign, contacts=contacts, progress=not quiet) \
+            if rheology else _plain(chain(), mesh, kern, sign, contacts, not quiet)
+        paths = write(f, time_dir)
+        _echo(f"wrote {len(paths)} fields ({f.n_snapshots} snapshots averaged) into {paths[0].parent}", quiet)
+        return
+    if time_dir is not None:
+        raise ParameterError("--time-dir applies to --time-average only")
+    for snap in chain():
+        f = coarse_grain_rheology(snap, mesh, kern, sign=sign, contacts=contacts) if rheology \
+            else _plain(snap, mesh, kern, sign, contacts, False)
+        paths = write(f, None)
+        _echo(f"wrote {', '.join(p.name for p in paths)} into {paths[0].parent}", quiet)
+
+
+def _plain(series: Any, mesh: Any, kern: Any, sign: str, contacts: str, progress: bool) -> Any:
+    from ..api import coarse_grain
+
+    return coarse_grain(series, mesh, kern, sign=sign, contacts=contacts, progress=progress)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to the app."""
+    """Add ``rheology``, ``scan-width`` and ``write-openfoam`` to the app."""
+    app.command("rheology")(rheology_command)
+    app.command("scan-width")(scan_width_command)
+    app.command("write-openfoam")(write_openfoam_command)

@@ -1,0 +1,764 @@
+"""Velocity gradient, strain rate, shear rate, inertial number and friction from coarse-grained fields.
+
+Gradients consistent with the kernel
+------------------------------------
+For a smooth kernel in point mode (``Gaussian``, ``Lucy``, ``Linear``) the coarse-grained fields are
+differentiable sums over particles, and their gradients are sums over the kernel's analytic gradient::
+
+    grad rho        = sum_p m_p grad G(x - x_p)                  [kg/m^4]     (GradientSums.grad_rho)
+    grad (rho u)_ij = sum_p m_p v_p,i d_j G(x - x_p)             [kg/(m^3 s)] (GradientSums.grad_momentum)
+    L_ij = d_j u_i  = (grad(rho u)_ij - u_i d_j rho) / rho        [1/s]  (0 where rho = 0)
+
+``grad G`` is that of the *truncated* kernel inside its support (``-G r / w^2`` for the Gaussian,
+``-12 A (1 - r/c)^2 r / c^2`` for Lucy, ``-A r / (c |r|)`` for Linear); the Dirac term of the Gaussian's
+jump at its cutoff (``exp(-cutoff^2/2)`` of the peak) is left out, so the analytic gradient equals the
+derivative of the coarse-grained field wherever no particle sits exactly on a cutoff sphere (Lucy and
+Linear vanish at their support: no jump).
+
+**Truncated Gaussian caveat.** For dense data the jumps of many particles add up: the analytic
+gradient then misses the cutoff-shell term, a relative bias ``B = A_D f(c) c^D omega_D / D``
+(:func:`gradient_bias`; in uniform shear ``gamma_dot = (1 - B) gamma``). With the default cutoff 3w,
+``B`` = 2.7 % for a 1-D profile (two axes averaged), 8.2 % in 3-D; with cutoff 5w it is 1.5e-5 and
+1.2e-4. Rheology therefore uses cutoff 5 (``demcg rheology``) or Lucy; :func:`coarse_grain_rheology`
+warns when ``B > 1e-3``. Periodic images and averaged axes are treated as in the engine
+(:mod:`demcg.grid`: the kernel of the resolved axes divided by the extent of the averaged axes, whose
+gradient components are zero; 2-D snapshots: in-plane kernel divided by the thickness).
+
+These sums are computed here in one extra pass over the particles (a compiled numba loop over the
+cells of a UniformGrid; scipy cKDTree pairs, chunked, on any other mesh); the engine's default deposit
+is not touched.
+
+Finite differences (documented fallback)
+----------------------------------------
+Heaviside (cell binning or top-hat) and ``mode="cell"`` kernels have no pointwise gradient: on a
+:class:`~demcg.grid.UniformGrid` the gradients of ``rho`` and ``rho u`` are then taken with
+``numpy.gradient`` (second-order central differences inside, second-order one-sided at the grid's ends,
+``edge_order=2``; averaged axes have zero derivative), and ``L`` follows from the same quotient rule. On
+unstructured meshes that case raises :class:`~demcg.errors.ParameterError`.
+
+Derived rheology (:func:`rheology_arrays`, :func:`rheology`)
+------------------------------------------------------------
+==============  =======  ===================================================================
+name            unit     definition
+==============  =======  ===================================================================
+``grad_u``      1/s      ``L_ij = d u_i / d x_j`` (9 components, first index = velocity component)
+``D``           1/s      strain rate ``(L + L^T)/2``
+``gamma_dot``   1/s      ``sqrt(2 D':D')``, D' the deviator over the in-plane axes (dim-consistent
+                         with ``tau``); equals ``|du_x/dy|`` in simple shear
+``rho_p``       kg/m^3   local material density ``rho / phi`` (volume-weighted mean particle density)
+``d``           m        local mean diameter ``d_mean`` (or a given constant)
+``I``           1        inertial number ``gamma_dot d / sqrt(p / rho_p)`` (NaN where p <= 0 or rho = 0)
+``mu``          1        friction ``tau / p`` (NaN where p <= 0)
+``mu_shear``    1        ``|sigma_ab| / p`` for a chosen shear component ``ab`` (chute: ``xy``)
+==============  =======  ===================================================================
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from ..errors import ParameterError
+from ..fields import in_plane_axes
+
+if TYPE_CHECKING:
+    import xarray
+
+    from ..fields import Fields
+    from ..meshes import MeshBase
+    from ..snapshot import Snapshot
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "GradientSums", "has_analytic_gradient", "gradient_sums", "velocity_gradient", "strain_rate",
+    "shear_rate", "field_gradients", "gradient_bias", "rheology_arrays", "rheology", "coarse_grain_rheology",
+    "RHEOLOGY_UNITS", "AXES",
+]
+
+AXES = ("x", "y", "z")
+
+RHEOLOGY_UNITS: dict[str, str] = {
+    "grad_u": "1/s", "D": "1/s", "gamma_dot": "1/s", "rho_p": "kg/m^3", "d": "m", "I": "1", "mu": "1",
+    "mu_shear": "1",
+}
+RHEOLOGY_DESCRIPTION: dict[str, str] = {
+    "grad_u": "velocity gradient d u_i / d x_j", "D": "strain-rate tensor (grad u + grad u^T)/2",
+    "gamma_dot": "shear rate sqrt(2 D':D')", "rho_p": "particle material density rho/phi",
+    "d": "particle diameter used in I", "I": "inertial number gamma_dot d / sqrt(p/rho_p)",
+    "mu": "friction tau/p", "mu_shear": "friction |sigma_ab|/p",
+}
+
+
+# ------------------------------------------------------------------------------------ gradient sums
+@dataclass(eq=False)
+class GradientSums:
+    """Kernel-gradient sums on C evaluation points (linear in the particles: add / scale for averages).
+
+    Attributes
+    ----------
+    rho:
+        (C,) ``sum m G`` [kg/m^3], computed with the same kernel (a check on the engine's ``mass``).
+    grad_rho:
+        (C, 3) ``sum m grad G`` [kg/m^4].
+    grad_momentum:
+        (C, 3, 3) ``[c, i, j] = sum m v_i d_j G`` [kg/(m^3 s)].
+    """
+
+    rho: FloatArray
+    grad_rho: FloatArray
+    grad_momentum: FloatArray
+
+    @classmethod
+    def zeros(cls, n_cells: int) -> GradientSums:
+        return cls(np.zeros(n_cells), np.zeros((n_cells, 3)), np.zeros((n_cells, 3, 3)))
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.rho.shape[0])
+
+    def __add__(self, other: GradientSums) -> GradientSums:
+        return GradientSums(*(getattr(self, f.name) + getattr(other, f.name) for f in fields(self)))
+
+    def __iadd__(self, other: GradientSums) -> GradientSums:
+        for f in fields(self):
+            getattr(self, f.name)[...] += getattr(other, f.name)
+        return self
+
+    def scaled(self, factor: float) -> GradientSums:
+        return GradientSums(*(getattr(self, f.name) * factor for f in fields(self)))
+
+
+def _kernel_kind(kernel: Any) -> str | None:
+    """'gauss', 'lucy' or 'linear' for smooth point-mode kernels with an analytic gradient, else None."""
+    from ..kernels import Gaussian, Linear, Lucy
+
+    if getattr(kernel, "mode", "point") != "point":
+        return None
+    if isinstance(kernel, Gaussian):
+        return "gauss"
+    if isinstance(kernel, Lucy):
+        return "lucy"
+    if isinstance(kernel, Linear):
+        return "linear"
+    return None
+
+
+def has_analytic_gradient(kernel: Any) -> bool:
+    """Whether :func:`gradient_sums` can use ``kernel``'s analytic gradient (smooth, point mode)."""
+    return _kernel_kind(kernel) is not None
+
+
+def _normalisation(kernel: Any, D: int) -> float:
+    """The point-mode normalisation A_D of ``kernel`` in D resolved dimensions [1/m^D]."""
+    p = kernel._params()
+    return float(p[6 + D]) if D > 0 else 1.0
+
+
+def gradient_bias(kernel: Any, D: int) -> float:
+    """Relative bias of the analytic gradient of a truncated kernel in D resolved dimensions (module doc).
+
+    ``B = A_D f(c) c^D omega_D / D`` with ``omega_D`` = 2, 2 pi, 4 pi: the cutoff-shell term that a
+    continuum derivative of the coarse-grained field contains and the pointwise gradient does not
+    (0 for Lucy and Linear, whose profile vanishes at the support).
+    """
+    kind = _kernel_kind(kernel)
+    if kind != "gauss" or D <= 0:
+        return 0.0
+    c = float(kernel.support)
+    w = float(kernel.width)
+    omega = {1: 2.0, 2: 2.0 * math.pi, 3: 4.0 * math.pi}[int(D)]
+    return _normalisation(kernel, D) * math.exp(-0.5 * c * c / (w * w)) * c**D * omega / D
+
+
+def _weight_grad(kind: str, r: FloatArray, r2: FloatArray, A: float, c: float, w: float
+                 ) -> tuple[FloatArray, FloatArray]:
+    """Kernel value (P,) and gradient with respect to the evaluation point (P, 3); r = x - x_p."""
+    if kind == "gauss":
+        g = A * np.exp(-0.5 * r2 / (w * w))
+        return g, -(g / (w * w))[:, None] * r
+    rr = np.sqrt(r2)
+    x = rr / c
+    om = 1.0 - x
+    if kind == "lucy":
+        g = A * (1.0 + 3.0 * x) * om**3
+        return g, (-12.0 * A * om * om / (c * c))[:, None] * r
+    # linear cone: gradient -A/c r_hat (0 at r = 0)
+    g = A * om
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fac = np.where(rr > 0, -A / (c * np.where(rr > 0, rr, 1.0)), 0.0)
+    return g, fac[:, None] * r
+
+
+def _geometry(snapshot: Snapshot, mesh: MeshBase) -> tuple[FloatArray, NDArray[np.bool_], float]:
+    """Evaluation points, resolved-axes mask and the 1/(averaged extent) scale, as the engine uses them."""
+    from ..grid import UniformGrid
+
+    res = np.ones(3, dtype=bool)
+    scale = 1.0
+    if isinstance(mesh, UniformGrid):
+        avg = list(mesh.averaged)
+        if snapshot.dim == 2 and snapshot.empty_axis is not None:
+            avg[snapshot.empty_axis] = True
+        for k in range(3):
+            if avg[k]:
+                res[k] = False
+                scale /= float(mesh.upper[k] - mesh.lower[k])
+    elif snapshot.dim == 2 and snapshot.empty_axis is not None:
+        th = snapshot.thickness
+        if th is None or th <= 0:
+            raise ParameterError("a 2-D snapshot needs a positive thickness along its empty axis")
+        res[snapshot.empty_axis] = False
+        scale = 1.0 / th
+    return np.asarray(mesh.centers(), dtype=np.float64), res, scale
+
+
+def _images(pos: FloatArray, snapshot: Snapshot, res: NDArray[np.bool_], lo: FloatArray, hi: FloatArray,
+            c: float) -> tuple[NDArray[np.int64], FloatArray]:
+    """Indices and shifted positions of the periodic images (resolved periodic axes) near the points."""
+    import itertools
+
+    axes = [k for k in range(3) if res[k] and snapshot.periodic[k] and snapshot.period[k] > 0]
+    idx_all: list[NDArray[np.int64]] = []
+    pos_all: list[FloatArray] = []
+    for combo in itertools.product((-1, 0, 1), repeat=len(axes)):
+        sh = np.zeros(3)
+        for ax, k in zip(axes, combo, strict=True):
+            sh[ax] = k * float(snapshot.period[ax])
+        q = pos + sh
+        ok = np.ones(pos.shape[0], dtype=bool)
+        for k in range(3):
+            if res[k]:
+                ok &= (q[:, k] >= lo[k] - c) & (q[:, k] <= hi[k] + c)
+        idx = np.flatnonzero(ok)
+        idx_all.append(idx)
+        pos_all.append(q[idx])
+    return np.concatenate(idx_all), np.concatenate(pos_all)
+
+
+_KIND_CODE = {"gauss": 0, "lucy": 1, "linear": 2}
+
+
+@njit(cache=True)
+def _grid_gradient_sums(q: NDArray[np.float64], src: NDArray[np.int64], mass: NDArray[np.float64],
+                        mv: NDArray[np.float64], glo: NDArray[np.float64], gh: NDArray[np.float64],
+                        gn: NDArray[np.int64], res: NDArray[np.bool_], kind: int, A: float, c: float, w: float,
+                        rho: NDArray[np.float64], grho: NDArray[np.float64], gmom: NDArray[np.float64]) -> None:
+    """Compiled deposit of m G, m grad G and m v (x) grad G on the cell centres of a uniform grid.
+
+    ``q`` (K, 3) particle images (zero along averaged axes), ``src`` their particle rows; outputs are
+    (nx, ny, nz), (nx, ny, nz, 3) and (nx, ny, nz, 3, 3) arrays (serial loop: no write races).
+    """
+    c2 = c * c
+    lo = np.zeros(3, np.int64)
+    hi = np.zeros(3, np.int64)
+    r = np.zeros(3)
+    for t in range(q.shape[0]):
+        ok = True
+        for k in range(3):
+            if res[k]:
+                a = int(math.ceil((q[t, k] - c - glo[k]) / gh[k] - 0.5))
+                b = int(math.floor((q[t, k] + c - glo[k]) / gh[k] - 0.5))
+                lo[k] = max(a, 0)
+                hi[k] = min(b, gn[k] - 1)
+                if hi[k] < lo[k]:
+                    ok = False
+            else:
+                lo[k] = 0
+                hi[k] = 0
+        if not ok:
+            continue
+        p = src[t]
+        m = mass[p]
+        for i in range(lo[0], hi[0] + 1):
+            r[0] = glo[0] + (i + 0.5) * gh[0] - q[t, 0] if res[0] else 0.0
+            for j in range(lo[1], hi[1] + 1):
+                r[1] = glo[1] + (j + 0.5) * gh[1] - q[t, 1] if res[1] else 0.0
+                for kk in range(lo[2], hi[2] + 1):
+                    r[2] = glo[2] + (kk + 0.5) * gh[2] - q[t, 2] if res[2] else 0.0
+                    r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+                    if r2 >= c2:
+                        continue
+                    if kind == 0:
+                        g = A * math.exp(-0.5 * r2 / (w * w))
+                        fac = -g / (w * w)
+                    else:
+                        rr = math.sqrt(r2)
+                        x = rr / c
+                        om = 1.0 - x
+                        if kind == 1:
+                            g = A * (1.0 + 3.0 * x) * om * om * om
+                            fac = -12.0 * A * om * om / c2
+                        else:
+                            g = A * om
+                            fac = -A / (c * rr) if rr > 0.0 else 0.0
+                    rho[i, j, kk] += m * g
+                    for b_ in range(3):
+                        if not res[b_]:
+                            continue
+                        dgb = fac * r[b_]
+                        grho[i, j, kk, b_] += m * dgb
+                        for a_ in range(3):
+                            gmom[i, j, kk, a_, b_] += mv[p, a_] * dgb
+
+
+def gradient_sums(snapshot: Snapshot, mesh: MeshBase, kernel: Any, chunk: int | None = None,
+                  max_pairs: int = 2_000_000, method: str = "auto") -> GradientSums:
+    """Kernel-gradient sums of one snapshot on ``mesh``'s evaluation points (see :class:`GradientSums`).
+
+    Parameters
+    ----------
+    snapshot:
+        The snapshot (all particles count, as in the engine's default deposit).
+    mesh:
+        Any :class:`~demcg.meshes.MeshBase` (UniformGrid with averaged axes, Mesh, OpenFOAMMesh).
+    kernel:
+        ``Gaussian``, ``Lucy`` or ``Linear`` in point mode.
+    chunk:
+        Particle images per cKDTree query; default: about ``max_pairs`` (particle, point) pairs per
+        query, estimated from the support volume and the mean cell volume (bounds the memory, ~100
+        bytes per pair).
+    method:
+        ``"auto"`` (compiled loop over the cells of a UniformGrid, cKDTree pairs on other meshes),
+        ``"grid"`` or ``"pairs"`` (both give the same sums to round-off; a test checks it).
+
+    Raises
+    ------
+    ParameterError
+        For kernels without an analytic gradient (Heaviside, cell mode): use finite differences
+        (:func:`field_gradients` does so automatically).
+    """
+    from ..engine.items import wrap_positions
+
+    kind = _kernel_kind(kernel)
+    if kind is None:
+        raise ParameterError(f"kernel {getattr(kernel, 'name', kernel)!r} has no analytic gradient "
+                             "(need Gaussian, Lucy or Linear in point mode)")
+    centres, res, scale = _geometry(snapshot, mesh)
+    n_cells = centres.shape[0]
+    out = GradientSums.zeros(n_cells)
+    D = int(res.sum())
+    A = _normalisation(kernel, D) * scale
+    c = float(kernel.support)
+    w = float(getattr(kernel, "width", c))
+    for k in range(3):
+        if res[k] and snapshot.periodic[k] and c > float(snapshot.period[k]):  # images -L, 0, +L suffice
+            raise ParameterError(f"kernel support {c:g} m is wider than the periodic length along "
+                                 f"{AXES[k]} ({float(snapshot.period[k]):g} m)")
+    part = snapshot.particles
+    if part.n == 0 or n_cells == 0:
+        return out
+    cq = centres * res
+    lo, hi = cq.min(axis=0), cq.max(axis=0)
+    pos = wrap_positions(part.position, snapshot) * res
+    src, q = _images(pos, snapshot, res, lo, hi, c)
+    if src.size == 0:
+        return out
+    m = part.mass
+    mv = part.mass[:, None] * part.velocity
+    from ..grid import UniformGrid
+
+    if method not in ("auto", "grid", "pairs"):
+        raise ParameterError(f"method must be auto, grid or pairs, got {method!r}")
+    if method == "grid" and not isinstance(mesh, UniformGrid):
+        raise ParameterError("method='grid' needs a UniformGrid")
+    if isinstance(mesh, UniformGrid) and method != "pairs":
+        shp = mesh.shape3
+        rho = np.zeros(shp)
+        grho = np.zeros((*shp, 3))
+        gmom = np.zeros((*shp, 3, 3))
+        _grid_gradient_sums(np.ascontiguousarray(q), np.ascontiguousarray(src, dtype=np.int64),
+                            np.ascontiguousarray(m), np.ascontiguousarray(mv),
+                            np.ascontiguousarray(mesh.lower, dtype=np.float64),
+                            np.ascontiguousarray(mesh.spacing, dtype=np.float64),
+                            np.asarray(shp, dtype=np.int64), res.astype(np.bool_), _KIND_CODE[kind], A, c, w,
+                            rho, grho, gmom)
+        return GradientSums(rho.reshape(n_cells), grho.reshape(n_cells, 3), gmom.reshape(n_cells, 3, 3))
+    tree = cKDTree(cq)
+    if chunk is None:
+        ball = {0: 1.0, 1: 2.0 * c, 2: math.pi * c * c, 3: 4.0 / 3.0 * math.pi * c**3}[D]
+        cell = float(np.mean(mesh.cell_volume())) * scale  # volume per point in the resolved axes
+        per = max(1.0, ball / cell) if cell > 0 else float(n_cells)
+        chunk = max(1, int(max_pairs / min(per, float(n_cells))))
+    for s0 in range(0, src.size, chunk):
+        sl = slice(s0, s0 + chunk)
+        qs, ss = q[sl], src[sl]
+        pairs = cKDTree(qs).sparse_distance_matrix(tree, c, output_type="ndarray")
+        if pairs.size == 0:
+            continue
+        ip = pairs["i"].astype(np.int64)
+        jc = pairs["j"].astype(np.int64)
+        r = cq[jc] - qs[ip]
+        r2 = np.einsum("ij,ij->i", r, r)
+        keep = r2 < c * c
+        ip, jc, r, r2 = ip[keep], jc[keep], r[keep], r2[keep]
+        g, dg = _weight_grad(kind, r, r2, A, c, w)
+        p = ss[ip]
+        out.rho += np.bincount(jc, m[p] * g, minlength=n_cells)
+        for j in range(3):
+            if not res[j]:
+                continue
+            out.grad_rho[:, j] += np.bincount(jc, m[p] * dg[:, j], minlength=n_cells)
+            for i in range(3):
+                out.grad_momentum[:, i, j] += np.bincount(jc, mv[p, i] * dg[:, j], minlength=n_cells)
+    return out
+
+
+# ------------------------------------------------------------------------------------ kinematics
+def velocity_gradient(rho: FloatArray, momentum: FloatArray, grad_rho: FloatArray, grad_momentum: FloatArray
+                      ) -> FloatArray:
+    """``L_ij = d u_i/d x_j = (d_j (rho u_i) - u_i d_j rho) / rho`` (C, 3, 3) [1/s]; 0 where rho = 0."""
+    rho = np.asarray(rho, dtype=np.float64)
+    ok = rho > 0
+    safe = np.where(ok, rho, 1.0)
+    u = np.where(ok[:, None], momentum / safe[:, None], 0.0)
+    L = (grad_momentum - u[:, :, None] * grad_rho[:, None, :]) / safe[:, None, None]
+    return np.where(ok[:, None, None], L, 0.0)
+
+
+def strain_rate(L: FloatArray) -> FloatArray:
+    """Strain-rate tensor ``D = (L + L^T) / 2`` (C, 3, 3) [1/s]."""
+    return 0.5 * (L + np.swapaxes(L, 1, 2))
+
+
+def shear_rate(D: FloatArray, dim: int = 3, empty_axis: int | None = None) -> FloatArray:
+    """``gamma_dot = sqrt(2 D':D')`` (C,) [1/s], D' the deviator of D over the in-plane axes."""
+    axes = list(in_plane_axes(dim, empty_axis))
+    sub = D[:, axes][:, :, axes]
+    tr = np.trace(sub, axis1=1, axis2=2) / len(axes)
+    dev = sub - tr[:, None, None] * np.eye(len(axes))[None]
+    return np.sqrt(2.0 * np.einsum("cij,cij->c", dev, dev))
+
+
+def _fd_gradients(fields: Fields) -> tuple[FloatArray, FloatArray]:
+    """Finite-difference grad rho (C, 3) and grad(rho u) (C, 3, 3) on a UniformGrid (numpy.gradient)."""
+    from ..grid import UniformGrid
+
+    mesh = fields.mesh
+    if not isinstance(mesh, UniformGrid):
+        raise ParameterError(f"kernel {getattr(fields.kernel, 'name', fields.kernel)!r} has no analytic "
+                             f"gradient and finite differences need a UniformGrid, not {type(mesh).__name__}; "
+                             "use a Gaussian or Lucy kernel in point mode")
+    shp = mesh.shape3
+    rho = np.asarray(fields["rho"]).reshape(shp)
+    mom = np.asarray(fields["momentum"]).reshape(*shp, 3)
+    g_rho = np.zeros((*shp, 3))
+    g_mom = np.zeros((*shp, 3, 3))
+    for k in range(3):
+        n = shp[k]
+        if mesh.averaged[k] or n < 2:
+            continue
+        h = float(mesh.spacing[k])
+        eo: Literal[1, 2] = 2 if n >= 3 else 1
+        g_rho[..., k] = np.gradient(rho, h, axis=k, edge_order=eo)
+        g_mom[..., :, k] = np.gradient(mom, h, axis=k, edge_order=eo)
+    C = mesh.n_cells
+    return g_rho.reshape(C, 3), g_mom.reshape(C, 3, 3)
+
+
+def field_gradients(fields: Fields, gradients: GradientSums | None = None) -> tuple[FloatArray, str]:
+    """The velocity gradient ``L`` (C, 3, 3) of ``fields`` and the method used ("analytic" or "finite-difference").
+
+    Uses ``gradients`` (or ``fields.gradients``, set by :func:`coarse_grain_rheology`) when present,
+    else finite differences on a UniformGrid.
+    """
+    g = gradients if gradients is not None else getattr(fields, "gradients", None)
+    rho = np.asarray(fields["rho"])
+    mom = np.asarray(fields["momentum"])
+    if g is not None:
+        if g.n_cells != rho.shape[0]:
+            raise ParameterError(f"gradient sums have {g.n_cells} cells, the fields {rho.shape[0]}")
+        return velocity_gradient(rho, mom, g.grad_rho, g.grad_momentum), "analytic"
+    g_rho, g_mom = _fd_gradients(fields)
+    return velocity_gradient(rho, mom, g_rho, g_mom), "finite-difference"
+
+
+def _shear_component(name: str | None) -> tuple[int, int] | None:
+    if name is None or name == "tau":
+        return None
+    s = name.lower().removeprefix("sigma_")
+    if len(s) != 2 or any(ch not in AXES for ch in s) or s[0] == s[1]:
+        raise ParameterError(f"shear component must be tau or two different axes like xy, got {name!r}")
+    return AXES.index(s[0]), AXES.index(s[1])
+
+
+def rheology_arrays(
+    fields: Fields,
+    *,
+    gradients: GradientSums | None = None,
+    d: float | None = None,
+    rho_p: float | None = None,
+    shear: str | None = None,
+    L: FloatArray | None = None,
+) -> dict[str, Any]:
+    """Flat (C, ...) rheology arrays of ``fields`` (see the module docstring); key ``method`` names the gradient.
+
+    Parameters
+    ----------
+    fields:
+        Coarse-grained fields (one snapshot or a time average).
+    gradients:
+        Kernel-gradient sums (default ``fields.gradients``; finite differences when absent).
+    d:
+        Particle diameter [m] for ``I`` (default: the local ``d_mean``).
+    rho_p:
+        Particle material density [kg/m^3] (default: the local ``rho / phi``).
+    shear:
+        Also compute ``mu_shear = |sigma_ab| / p`` for this component (e.g. ``"xy"``).
+    L:
+        A velocity gradient to use instead of computing one.
+    """
+    method = "given"
+    if L is None:
+        L, method = field_gradients(fields, gradients)
+    D = strain_rate(L)
+    gd = shear_rate(D, fields.dim, fields.empty_axis)
+    rho = np.asarray(fields["rho"])
+    phi = np.asarray(fields["phi"])
+    p = np.asarray(fields["p"])
+    tau = np.asarray(fields["tau"])
+    if rho_p is None:
+        rp = np.where(phi > 0, rho / np.where(phi > 0, phi, 1.0), np.nan)
+    else:
+        if not (rho_p > 0 and math.isfinite(rho_p)):
+            raise ParameterError(f"rho_p must be positive, got {rho_p!r}")
+        rp = np.full(rho.shape, float(rho_p))
+    if d is None:
+        dd = np.where(np.asarray(fields["n"]) > 0, np.asarray(fields["d_mean"]), np.nan)
+    else:
+        if not (d > 0 and math.isfinite(d)):
+            raise ParameterError(f"d must be positive, got {d!r}")
+        dd = np.full(rho.shape, float(d))
+    ok = (p > 0) & (rho > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        I = np.where(ok, gd * dd / np.sqrt(np.where(ok, p, 1.0) / rp), np.nan)  # noqa: E741
+        mu = np.where(p > 0, tau / np.where(p > 0, p, 1.0), np.nan)
+    out: dict[str, Any] = {"grad_u": L, "D": D, "gamma_dot": gd, "rho_p": rp, "d": dd, "I": I, "mu": mu,
+                           "method": method}
+    comp = _shear_component(shear)
+    if comp is not None:
+        sig = np.asarray(fields["sigma"])
+        s = 0.5 * (sig[:, comp[0], comp[1]] + sig[:, comp[1], comp[0]])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out["mu_shear"] = np.where(p > 0, np.abs(s) / np.where(p > 0, p, 1.0), np.nan)
+        out["shear_component"] = AXES[comp[0]] + AXES[comp[1]]
+    return out
+
+
+def rheology(fields: Fields, **kwargs: Any) -> xarray.Dataset:
+    """An :class:`xarray.Dataset` of the rheology fields (plus rho, phi, p, tau) on the mesh's dims.
+
+    Keyword arguments are those of :func:`rheology_arrays`. Time-averaged fields from
+    :func:`coarse_grain_rheology` add ``<name>_se`` for ``gamma_dot``, ``I`` and ``mu``.
+    """
+    import xarray as xr
+
+    from ..fields import UNITS
+
+    arr = rheology_arrays(fields, **kwargs)
+    dims = tuple(fields.mesh.dims)
+    shape = tuple(fields.mesh.shape)
+    data: dict[str, Any] = {}
+
+    def put(name: str, a: NDArray[Any], units: str, desc: str) -> None:
+        trailing: tuple[str, ...] = ("i", "j") if a.ndim == 3 else ("i",) if a.ndim == 2 else ()
+        data[name] = (dims + trailing, np.asarray(a).reshape(shape + a.shape[1:]),
+                      {"units": units, "long_name": desc})
+
+    for name in ("grad_u", "D", "gamma_dot", "rho_p", "d", "I", "mu", "mu_shear"):
+        if name in arr:
+            put(name, arr[name], RHEOLOGY_UNITS[name], RHEOLOGY_DESCRIPTION[name])
+    for name in ("rho", "phi", "p", "tau", "u"):
+        put(name, np.asarray(fields[name]), UNITS[name], name)
+    for name, se in (getattr(fields, "rheology_se", None) or {}).items():
+        put(f"{name}_se", se, RHEOLOGY_UNITS[name], RHEOLOGY_DESCRIPTION[name] + " (standard error)")
+    coords: dict[str, Any] = dict(fields.mesh.coords())
+    coords["i"] = list(AXES)
+    coords["j"] = list(AXES)
+    attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in fields.attrs.items()}
+    attrs["gradient"] = arr["method"]
+    if "shear_component" in arr:
+        attrs["shear_component"] = arr["shear_component"]
+    return xr.Dataset(data_vars=data, coords=coords, attrs=attrs)
+
+
+# ------------------------------------------------------------------------------------ one pass
+def _progress(snapshots: Iterator[Any], enabled: bool) -> Iterator[Any]:
+    """Yield the snapshots, with a rich progress line on stderr when ``enabled``."""
+    if not enabled:
+        yield from snapshots
+        return
+    from rich.console import Console
+    from rich.progress import Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("coarse-graining (+ gradients)"), TextColumn("{task.completed} snapshots"),
+                  TimeElapsedColumn(), TextColumn("t = {task.fields[time]}"),
+                  console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task("cg", total=None, time="")
+        for snap in snapshots:
+            bar.update(task, time=f"{snap.time:g} s")
+            yield snap
+            bar.advance(task)
+
+
+class _Welford:
+    def __init__(self) -> None:
+        self.n = 0
+        self.mean: dict[str, FloatArray] = {}
+        self.m2: dict[str, FloatArray] = {}
+
+    def add(self, values: dict[str, FloatArray]) -> None:
+        self.n += 1
+        for k, x in values.items():
+            x = np.asarray(x, dtype=np.float64)
+            if self.n == 1:
+                self.mean[k] = x.copy()
+                self.m2[k] = np.zeros_like(x)
+                continue
+            delta = x - self.mean[k]
+            self.mean[k] += delta / self.n
+            self.m2[k] += delta * (x - self.mean[k])
+
+    def se(self) -> dict[str, FloatArray]:
+        if self.n < 2:
+            return {k: np.full_like(v, np.nan) for k, v in self.mean.items()}
+        # NaN-aware: a bin undefined in some snapshot gets NaN
+        return {k: np.sqrt(np.maximum(m2, 0.0) / (self.n - 1) / self.n) for k, m2 in self.m2.items()}
+
+
+def coarse_grain_rheology(
+    snapshot_or_iterable: Snapshot | Iterable[Snapshot],
+    mesh: MeshBase,
+    kernel: Any,
+    *,
+    contacts: str = "line",
+    sign: str = "tension",
+    fields: str | Iterable[str] | None = None,
+    progress: bool = False,
+    d: float | None = None,
+    rho_p: float | None = None,
+) -> Fields:
+    """:func:`demcg.coarse_grain` plus the kernel-gradient sums, in one pass over the snapshots.
+
+    Returns a :class:`~demcg.fields.Fields` whose ``gradients`` holds the (time-averaged) gradient
+    sums (``None`` for kernels without an analytic gradient: finite differences are used later) and,
+    for a series, ``rheology_se`` the standard errors across snapshots of the per-snapshot
+    ``gamma_dot``, ``I`` and ``mu`` (``d``, ``rho_p`` as in :func:`rheology_arrays`).
+    """
+    from ..averaging import TimeAverager
+    from ..engine.items import CONTACT_MODES, effective_contact_mode
+    from ..fields import Fields, check_names, check_sign
+    from ..snapshot import Snapshot
+
+    names = check_names(fields)
+    check_sign(sign)
+    if contacts not in CONTACT_MODES:
+        raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
+    from ..grid import UniformGrid
+
+    analytic = has_analytic_gradient(kernel)
+    if not analytic and not isinstance(mesh, UniformGrid):
+        raise ParameterError(f"kernel {getattr(kernel, 'name', kernel)!r} has no analytic gradient and finite "
+                             f"differences need a UniformGrid, not {type(mesh).__name__}; use a Gaussian or "
+                             "Lucy kernel in point mode")
+    if analytic:
+        n_res = 3 - sum(mesh.averaged) if isinstance(mesh, UniformGrid) else 3
+        bias = gradient_bias(kernel, n_res)
+        if bias > 1e-3:
+            import warnings
+
+            warnings.warn(f"{kernel.name}: the analytic gradient of the truncated Gaussian misses the cutoff "
+                          f"shell, a {100 * bias:.2g} % low bias in continuum velocity gradients; use cutoff=5 "
+                          "or Lucy for rheology", stacklevel=2)
+    common = {"kernel": kernel, "sign": sign, "contacts": effective_contact_mode(kernel, contacts),
+              "variables": names}
+    snaps: Iterator[Snapshot]
+    if isinstance(snapshot_or_iterable, Snapshot):
+        snaps = iter([snapshot_or_iterable])
+    elif isinstance(snapshot_or_iterable, str | bytes) or not isinstance(snapshot_or_iterable, Iterable):
+        raise ParameterError("coarse_grain_rheology takes a Snapshot or an iterable of Snapshots")
+    else:
+        snaps = iter(snapshot_or_iterable)
+    avg: TimeAverager | None = None
+    gtot: GradientSums | None = None
+    wel = _Welford()
+    meta: dict[str, Any] = {}
+    for snap in _progress(snaps, progress):
+        if not isinstance(snap, Snapshot):
+            raise ParameterError(f"the series holds a {type(snap).__name__}, not a Snapshot")
+        if avg is None:
+            meta = {"source": snap.source, "format": snap.format}
+            avg = TimeAverager(mesh.n_cells, dim=snap.dim, empty_axis=snap.empty_axis, sign=sign, names=names)
+        sums = mesh.deposit(snap, kernel, contacts=contacts)
+        avg.add(sums, snap.time, dim=snap.dim)
+        g = gradient_sums(snap, mesh, kernel) if analytic else None
+        if g is not None:
+            gtot = g if gtot is None else gtot + g
+        one = Fields(sums, mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis, **common)
+        one.gradients = g
+        r = rheology_arrays(one, d=d, rho_p=rho_p)
+        wel.add({k: r[k] for k in ("gamma_dot", "I", "mu")})
+    if avg is None:
+        raise ParameterError("no snapshots to coarse-grain (the series is empty)")
+    n = avg.n
+    se = avg.standard_errors() if n > 1 else {}
+    out = Fields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
+                 n_snapshots=n, se=se, metadata=meta, **common)
+    out.gradients = None if gtot is None else gtot.scaled(1.0 / n)
+    out.rheology_se = wel.se() if n > 1 else {}
+    return out
+
+
+# ------------------------------------------------------------------------------------ profile CSV
+def rheology_columns(fields: Fields, shear: str | None = None, mu_from: str = "tau", d: float | None = None,
+                     rho_p: float | None = None) -> tuple[list[tuple[str, NDArray[Any], str]], dict[str, Any]]:
+    """CSV columns of ``fields`` plus ``gamma_dot``, ``I``, ``mu``, ``mu_tau``, ``mu_<ab>``, ``rho_p``, ``d``.
+
+    ``mu`` is ``tau / p`` (``mu_from="tau"``) or ``|sigma_ab| / p`` (``mu_from`` = the shear component,
+    e.g. ``"xy"``); both are also written under their own names. Returns (columns, extra metadata).
+    """
+    from ..writers.csv import columns
+
+    comp = shear if shear is not None else (None if mu_from == "tau" else mu_from)
+    r = rheology_arrays(fields, shear=comp, d=d, rho_p=rho_p)
+    if mu_from != "tau" and "mu_shear" not in r:
+        raise ParameterError(f"mu_from must be 'tau' or a shear component like 'xy', got {mu_from!r}")
+    cols = columns(fields)
+    mu = r["mu"] if mu_from == "tau" else r["mu_shear"]
+    cols += [("gamma_dot", r["gamma_dot"], "1/s"), ("I", r["I"], "1"), ("mu", mu, "1"),
+             ("mu_tau", r["mu"], "1")]
+    if "mu_shear" in r:
+        cols.append((f"mu_{r['shear_component']}", r["mu_shear"], "1"))
+    cols += [("rho_p", r["rho_p"], "kg/m^3"), ("d", r["d"], "m")]
+    for name in ("gamma_dot", "I", "mu"):
+        se = fields.rheology_se.get(name)
+        if se is not None and (name != "mu" or mu_from == "tau"):
+            cols.append((f"{name}_se", se, RHEOLOGY_UNITS[name]))
+    meta: dict[str, Any] = {"gradient": r["method"], "mu": "tau/p" if mu_from == "tau" else f"|sigma_{comp}|/p"}
+    occ = np.asarray(fields["rho"]) > 0
+    if occ.any():
+        w = np.asarray(fields["rho"])[occ]
+        dd = r["d"][occ]
+        rp = r["rho_p"][occ]
+        ok = np.isfinite(dd) & np.isfinite(rp)
+        if ok.any():
+            meta["d"] = float(np.average(dd[ok], weights=w[ok]))
+            meta["rho_p"] = float(np.average(rp[ok], weights=w[ok]))
+    return cols, meta
+
+
+def write_rheology_csv(fields: Fields, path: Any, precision: int = 15, **kwargs: Any) -> Any:
+    """Write :func:`rheology_columns` as a profile CSV (atomic; readable by ``demcg fit mui``)."""
+    from ..writers.csv import write_table
+
+    cols, meta = rheology_columns(fields, **kwargs)
+    attrs = dict(fields.attrs)
+    attrs.update(meta)
+    return write_table(path, cols, attrs, precision)

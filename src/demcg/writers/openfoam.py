@@ -1,0 +1,281 @@
+"""Write coarse-grained fields into an OpenFOAM case as vol*Fields on the case's own mesh.
+
+The fields must live on :class:`~demcg.mesh_vtk.OpenFOAMMesh` of that case (cell i = OpenFOAM cell i).
+Each field becomes ``<time dir>/<name><suffix>`` (default suffix ``.cg``: ``rho.cg``, ``phi.cg``,
+``U.cg``, ``p.cg``, ``sigma.cg``, ...), written with foamlib (ASCII), atomically (a temporary file in the
+same folder, then ``os.replace``).
+
+==============  =====================  ===================  ===========================================
+demcg field     OpenFOAM name          class                dimensions
+==============  =====================  ===================  ===========================================
+``rho``         ``rho<suffix>``        volScalarField       [1 -3 0 0 0 0 0]  (kg/m^3)
+``phi``         ``phi<suffix>``        volScalarField       dimensionless (solid fraction, not a flux)
+``n``           ``n<suffix>``          volScalarField       [0 -3 0 ...]
+``u``           ``U<suffix>``          volVectorField       [0 1 -1 ...] (m/s)
+``momentum``    ``momentum<suffix>``   volVectorField       [1 -2 -1 ...]
+``p`` ``p_k``.. ``p<suffix>`` ...      volScalarField       [1 -1 -2 ...] (Pa; *kinematic* p of
+                                                            incompressible solvers is m^2/s^2: not this)
+``tau``         ``tau<suffix>``        volScalarField       Pa
+``T``           ``T<suffix>``          volScalarField       [0 2 -2 ...] (granular temperature)
+``sigma*``      ``sigma<suffix>``      volSymmTensorField   Pa (symmetric part; ``symmetric=False``
+                                                            writes volTensorField with all 9)
+``sigma_k``,    same                   volSymmTensorField   Pa / dimensionless
+``fabric``
+rheology        ``gamma_dot``, ``I``,  volScalarField       1/s, dimensionless
+                ``mu``
+==============  =====================  ===================  ===========================================
+
+Boundary fields, per patch of ``constant/polyMesh/boundary``: ``empty`` -> empty, ``cyclic`` -> cyclic,
+``cyclicAMI``/``symmetryPlane``/``symmetry``/``wedge`` -> the same constraint type; every other patch
+(patch, wall, ...) -> ``calculated`` with ``value`` = the values of the cells next to it (``boundary=
+"calculated"``, default) or ``zeroGradient`` (``boundary="zeroGradient"``). Processor patches of
+decomposed cases are not written (write into the reconstructed case).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InputError, ParameterError
+
+if TYPE_CHECKING:
+    from ..fields import Fields
+
+__all__ = ["write_openfoam", "write_foam_field", "foam_name", "time_directory", "FOAM_DIMENSIONS",
+           "DEFAULT_FIELDS"]
+
+#: dimension exponents (mass, length, time) of each writable field
+FOAM_DIMENSIONS: dict[str, tuple[int, int, int]] = {
+    "rho": (1, -3, 0), "phi": (0, 0, 0), "n": (0, -3, 0), "d_mean": (0, 1, 0), "momentum": (1, -2, -1),
+    "u": (0, 1, -1), "occupied": (0, 0, 0), "sigma_k": (1, -1, -2), "sigma_c": (1, -1, -2),
+    "sigma_w": (1, -1, -2), "sigma": (1, -1, -2), "wall_force": (1, -2, -2), "p": (1, -1, -2),
+    "p_k": (1, -1, -2), "p_c": (1, -1, -2), "p_w": (1, -1, -2), "tau": (1, -1, -2), "T": (0, 2, -2),
+    "coordination": (0, 0, 0), "fabric": (0, 0, 0),
+    "gamma_dot": (0, 0, -1), "I": (0, 0, 0), "mu": (0, 0, 0),
+}
+DEFAULT_FIELDS: tuple[str, ...] = ("rho", "phi", "u", "p", "sigma")
+_CONSTRAINT = {"empty", "cyclic", "cyclicAMI", "cyclicACMI", "cyclicSlip", "symmetryPlane", "symmetry",
+               "wedge", "nonConformalCyclic"}
+_SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # OpenFOAM symmTensor order xx xy xz yy yz zz
+
+
+def foam_name(name: str, suffix: str = ".cg") -> str:
+    """OpenFOAM file name of a demcg field: ``u`` -> ``U.cg``, ``u_se`` -> ``U_se.cg``, others ``<name><suffix>``."""
+    if name == "u" or name.startswith("u_"):
+        name = "U" + name[1:]
+    return name + suffix
+
+
+def _format_time(t: float) -> str:
+    return f"{t:.12g}"
+
+
+def time_directory(case: str | Path, time: float | str) -> Path:
+    """The case's time directory whose name equals ``time`` numerically (created as ``%.12g`` if absent)."""
+    case = Path(case)
+    if isinstance(time, str):
+        try:
+            tval = float(time)
+        except ValueError:
+            raise ParameterError(f"time directory must be a number, got {time!r}") from None
+    else:
+        tval = float(time)
+    for entry in case.iterdir() if case.is_dir() else ():
+        if not entry.is_dir():
+            continue
+        try:
+            v = float(entry.name)
+        except ValueError:
+            continue
+        if math.isclose(v, tval, rel_tol=1e-9, abs_tol=1e-12):
+            return entry
+    return case / _format_time(tval)
+
+
+def _values(kind: str, a: NDArray[Any], symmetric: bool) -> tuple[str, NDArray[np.float64]]:
+    """OpenFOAM class and (C,), (C, 3), (C, 6) or (C, 9) values."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim == 1:
+        return "volScalarField", a
+    if a.ndim == 2 and a.shape[1] == 3:
+        return "volVectorField", a
+    if a.ndim == 3 and a.shape[1:] == (3, 3):
+        if symmetric or kind == "sym":
+            s = 0.5 * (a + np.swapaxes(a, 1, 2))
+            return "volSymmTensorField", np.stack([s[:, i, j] for i, j in _SYM], axis=1)
+        return "volTensorField", a.reshape(a.shape[0], 9)
+    raise ParameterError(f"cannot write an array of shape {a.shape} as an OpenFOAM field")
+
+
+def _boundary_field(mesh: Any, values: NDArray[np.float64], boundary: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    owner = mesh.owner
+    for patch in mesh.boundary:
+        ptype = str(patch["type"])
+        name = str(patch["name"])
+        if ptype == "processor" or ptype.startswith("processor"):
+            raise ParameterError(f"patch {name} is a processor patch: write into the reconstructed case")
+        if ptype in _CONSTRAINT:
+            out[name] = {"type": ptype}
+            continue
+        if boundary == "zeroGradient":
+            out[name] = {"type": "zeroGradient"}
+            continue
+        n = int(patch["nFaces"])
+        start = int(patch["startFace"])
+        if n == 0:
+            zero: Any = 0.0 if values.ndim == 1 else [0.0] * values.shape[1]
+            out[name] = {"type": "calculated", "value": zero}
+        else:
+            out[name] = {"type": "calculated", "value": np.ascontiguousarray(values[owner[start:start + n]])}
+    return out
+
+
+def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind: str = "auto",
+                     dimensions: tuple[int, int, int] = (0, 0, 0), symmetric: bool = True,
+                     boundary: str = "calculated", note: str | None = None) -> Path:
+    """Write one vol*Field file atomically (foamlib); returns the path.
+
+    Parameters
+    ----------
+    path:
+        Target file, e.g. ``case/5/rho.cg``.
+    values:
+        (C,), (C, 3) or (C, 3, 3) cell values, C = the mesh's cell count.
+    mesh:
+        The :class:`~demcg.mesh_vtk.OpenFOAMMesh` (patches for the boundary field).
+    kind:
+        ``"sym"`` forces a symmetric tensor; else decided by the shape (and ``symmetric``).
+    dimensions:
+        Exponents of (mass, length, time).
+    boundary:
+        ``"calculated"`` (owner-cell values on ordinary patches) or ``"zeroGradient"``.
+    """
+    from foamlib import DimensionSet, FoamFieldFile
+
+    if boundary not in ("calculated", "zeroGradient"):
+        raise ParameterError(f"boundary must be 'calculated' or 'zeroGradient', got {boundary!r}")
+    path = Path(path)
+    cls, vals = _values(kind, values, symmetric)
+    if vals.shape[0] != mesh.n_cells:
+        raise ParameterError(f"{path.name}: {vals.shape[0]} values for a mesh of {mesh.n_cells} cells")
+    if not np.all(np.isfinite(vals)):
+        raise ParameterError(f"{path.name}: values must be finite (NaN/inf cannot be read by OpenFOAM)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        f = FoamFieldFile(tmp)
+        with f:
+            header: dict[str, Any] = {"version": 2.0, "format": "ascii", "class": cls,
+                                      "location": f'"{path.parent.name}"', "object": path.name}
+            if note:
+                header["note"] = f'"{note}"'
+            f["FoamFile"] = header
+            m, length, t = dimensions
+            f.dimensions = DimensionSet(mass=m, length=length, time=t)
+            f.internal_field = vals
+            f.boundary_field = _boundary_field(mesh, vals, boundary)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def write_openfoam(
+    fields: Fields,
+    case: str | Path | None = None,
+    *,
+    time: float | str | None = None,
+    names: Iterable[str] | None = None,
+    suffix: str = ".cg",
+    symmetric: bool = True,
+    boundary: str = "calculated",
+    extra: Mapping[str, NDArray[Any]] | None = None,
+    with_se: bool = False,
+) -> list[Path]:
+    """Write ``fields`` (on an OpenFOAMMesh) into the case's time directory; returns the files written.
+
+    Parameters
+    ----------
+    fields:
+        Fields computed on :class:`~demcg.mesh_vtk.OpenFOAMMesh` (of ``case``).
+    case:
+        The case directory (default: the mesh's case).
+    time:
+        Time directory (default: the fields' last time); an existing directory with the same numeric
+        value is reused, otherwise one is created.
+    names:
+        demcg field names (default rho, phi, u, p, sigma); see the module table.
+    suffix:
+        Appended to the OpenFOAM names (``""`` writes plain ``rho``, ``U``: careful, may overwrite the
+        CFD fields; refused for ``U`` and ``p``).
+    symmetric:
+        Write stress tensors as volSymmTensorField (their symmetric part) instead of volTensorField.
+    boundary:
+        ``"calculated"`` or ``"zeroGradient"`` on ordinary patches.
+    extra:
+        More cell arrays ``{name: (C,) ...}`` (e.g. ``gamma_dot``, ``I``, ``mu`` from the rheology);
+        NaN values are written as 0.
+    with_se:
+        For time averages, also write the standard errors ``<name>_se<suffix>`` (same class and
+        dimensions; NaN, e.g. with one snapshot, written as 0).
+    """
+    from ..fields import FIELD_KIND
+    from ..mesh_vtk import OpenFOAMMesh
+
+    mesh = fields.mesh
+    if not isinstance(mesh, OpenFOAMMesh):
+        raise ParameterError(f"write_openfoam needs fields on the case's OpenFOAMMesh, not {type(mesh).__name__}")
+    case_dir = Path(case) if case is not None else Path(mesh.case)
+    if not (case_dir / "constant").is_dir() and not (case_dir / "system").is_dir():
+        raise InputError(case_dir, "not an OpenFOAM case (no constant/ or system/)")
+    if case is not None and Path(mesh.case).resolve() != case_dir.resolve():
+        other = OpenFOAMMesh(case_dir)
+        if other.n_cells != mesh.n_cells or not np.allclose(other.centers(), mesh.centers()):
+            raise ParameterError(f"the fields' mesh ({mesh.case}) is not the mesh of {case_dir}")
+    if time is None:
+        if not fields.times:
+            raise ParameterError("the fields have no time: give time=")
+        time = fields.times[-1]
+    tdir = time_directory(case_dir, time)
+    sel = list(DEFAULT_FIELDS if names is None else names)
+    bad = [n for n in sel if n not in FIELD_KIND]
+    if bad:
+        raise ParameterError(f"unknown field(s) {', '.join(bad)}")
+    if suffix == "" and any(n in ("u", "p") for n in sel):
+        raise ParameterError("suffix '' would overwrite the CFD fields U and p; choose a suffix like .cg")
+    note = f"demcg coarse-grained fields ({fields.attrs.get('kernel', '')}, {fields.sign})"
+    out: list[Path] = []
+    for n in sel:
+        a = np.asarray(fields[n], dtype=np.float64)
+        out.append(write_foam_field(tdir / foam_name(n, suffix), a, mesh, kind=FIELD_KIND[n],
+                                    dimensions=FOAM_DIMENSIONS[n], symmetric=symmetric, boundary=boundary,
+                                    note=note))
+    if with_se:
+        for n in sel:
+            if n not in fields.se:
+                continue
+            se = np.nan_to_num(np.asarray(fields.se[n], dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+            out.append(write_foam_field(tdir / foam_name(f"{n}_se", suffix), se, mesh, kind=FIELD_KIND[n],
+                                        dimensions=FOAM_DIMENSIONS[n], symmetric=symmetric, boundary=boundary,
+                                        note=note + " standard error"))
+    for n, a in (extra or {}).items():
+        arr = np.nan_to_num(np.asarray(a, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        dims = FOAM_DIMENSIONS.get(n, (0, 0, 0))
+        out.append(write_foam_field(tdir / foam_name(n, suffix), arr, mesh, dimensions=dims,
+                                    symmetric=symmetric, boundary=boundary, note=note))
+    return out
