@@ -25,7 +25,11 @@ def test_detect_and_times() -> None:
     assert of.list_times(DEMO) == [4.25, 4.5, 4.75, 5.0]
     assert of.list_times(DEMO / "4.5") == [4.5]
     assert of.list_times(SILO / "system" / "controlDict") == [1.9, 2.0]
-    assert of.demo_case().samefile(DEMO)
+    # the installed package carries the same demo case as the source tree (pip install . copies it)
+    demo = of.demo_case()
+    assert of.list_times(demo) == of.list_times(DEMO)
+    assert sorted(p.relative_to(demo).as_posix() for p in demo.rglob("*") if p.is_file()) == \
+        sorted(p.relative_to(DEMO).as_posix() for p in DEMO.rglob("*") if p.is_file())
 
 
 def test_snapshot_contents() -> None:
