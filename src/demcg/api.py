@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sized
+from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
-from .averaging import TimeAverager
+from . import parallel
 from .errors import ParameterError
 from .fields import Fields, check_names, check_sign
 from .snapshot import Snapshot
@@ -17,14 +18,8 @@ __all__ = ["coarse_grain", "CONTACT_MODES", "SCHEDULERS"]
 
 #: contact attributions understood by the meshes' ``deposit``
 CONTACT_MODES: tuple[str, ...] = ("line", "contact_point", "particles")
-#: execution back-ends accepted by ``scheduler=`` (Dask comes later)
-SCHEDULERS: tuple[str, ...] = ("serial",)
-
-
-def _check_scheduler(scheduler: Any) -> None:
-    if scheduler is None or scheduler == "serial":
-        return
-    raise ParameterError(f"scheduler {scheduler!r} is not supported yet; use None or 'serial'")
+#: named execution back-ends accepted by ``scheduler=`` (also "tcp://HOST:PORT" or a distributed.Client)
+SCHEDULERS: tuple[str, ...] = parallel.SCHEDULERS
 
 
 def _effective_contacts(kernel: Any, contacts: str) -> str:
@@ -34,6 +29,55 @@ def _effective_contacts(kernel: Any, contacts: str) -> str:
             and getattr(kernel, "contacts", "segment") == "contact_point":
         return "contact_point"
     return contacts
+
+
+def check_support_and_overlap(mesh: Any, snap: Snapshot, kernel: Any) -> None:
+    """Raise :class:`ParameterError` when the fields could only be wrong or empty.
+
+    * the kernel support is wider than a periodic length along an axis the mesh resolves (the engines
+      add the images one period away, no further; :class:`~demcg.grid.UniformGrid` needs half of it);
+    * no particle lies within the kernel support of the mesh's bounding box (non-periodic axes).
+
+    :class:`~demcg.grid.UniformGrid` does the same checks itself; this covers every other mesh.
+    """
+    import numpy as np
+
+    c = float(getattr(kernel, "support", 0.0) or 0.0)
+    if not np.isfinite(c) or c < 0:
+        raise ParameterError(f"kernel support must be a finite length >= 0, got {c!r}")
+    avg = tuple(bool(a) for a in getattr(mesh, "averaged", (False, False, False)))
+    for k in range(3):
+        if snap.dim == 2 and snap.empty_axis == k:
+            continue
+        if snap.periodic[k] and not avg[k] and c > float(snap.period[k]):
+            raise ParameterError(f"kernel support {c:g} m is wider than the periodic length along "
+                                 f"{'xyz'[k]} ({float(snap.period[k]):g} m)")
+    x = snap.particles.position
+    if x.shape[0] == 0:
+        return
+    try:
+        b = np.asarray(mesh.to_pyvista().bounds, dtype=np.float64).reshape(3, 2)
+    except Exception:  # a mesh without a pyvista dataset: nothing to check against
+        return
+    inside = np.ones(x.shape[0], bool)
+    for k in range(3):
+        if avg[k] or (snap.dim == 2 and snap.empty_axis == k):
+            continue
+        if snap.periodic[k]:  # images: the mesh must overlap the periodic domain
+            if b[k, 1] + c < snap.lower[k] or b[k, 0] - c > snap.upper[k]:
+                inside[:] = False
+            continue
+        inside &= (x[:, k] >= b[k, 0] - c) & (x[:, k] <= b[k, 1] + c)
+    if not inside.any():
+        raise ParameterError(f"the mesh (bounds {b[:, 0].tolist()} to {b[:, 1].tolist()} m) does not overlap "
+                             "the particles")
+
+
+def _checked(snapshots: Iterable[Snapshot], mesh: Any, kernel: Any) -> Iterator[Snapshot]:
+    for snap in snapshots:
+        if isinstance(snap, Snapshot):
+            check_support_and_overlap(mesh, snap, kernel)
+        yield snap
 
 
 def _metadata(snap: Snapshot) -> dict[str, Any]:
@@ -58,6 +102,27 @@ def _progress(snapshots: Iterable[Snapshot], enabled: bool) -> Iterator[Snapshot
             bar.advance(task)
 
 
+@contextmanager
+def _progress_bar(enabled: bool, total: int | None) -> Iterator[Callable[[float], None] | None]:
+    """A rich progress bar on stderr; yields the per-snapshot callback (``None`` when disabled)."""
+    if not enabled:
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    columns = (TextColumn("coarse-graining"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("t = {task.fields[time]}"))
+    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task("cg", total=total, time="")
+
+        def step(t: float) -> None:
+            bar.update(task, time=f"{t:g} s")
+            bar.advance(task)
+
+        yield step
+
+
 def coarse_grain(
     snapshot_or_iterable: Snapshot | Iterable[Snapshot],
     mesh: MeshBase,
@@ -75,7 +140,8 @@ def coarse_grain(
     snapshot_or_iterable:
         One :class:`~demcg.snapshot.Snapshot` -> its fields; an iterable of snapshots (e.g.
         ``demcg.read_series(case, "4:5")``) -> the time-averaged fields, computed in one streaming pass
-        with bounded memory (one snapshot, the running sums and running moments of the derived fields).
+        with bounded memory (the snapshot being deposited and the next one being read ahead, the running
+        sums and running moments of the derived fields).
     mesh:
         The evaluation mesh (:class:`~demcg.meshes.MeshBase`: ``UniformGrid``, ``Mesh``, ``OpenFOAMMesh``).
     kernel:
@@ -90,8 +156,12 @@ def coarse_grain(
     progress:
         Show a rich progress bar on stderr.
     scheduler:
-        Execution hook: only ``None``/"serial" for now (Dask is planned); anything else raises
-        :class:`~demcg.errors.ParameterError`.
+        ``None``/"serial" (this process; a lazy series is read one snapshot ahead in a helper thread),
+        "threads", "processes" (temporary local Dask clusters), a Dask scheduler address
+        "tcp://HOST:PORT" or a ``distributed.Client``: a series runs as Dask tasks of consecutive
+        snapshots whose partial averages are merged in time order (equal to the serial result to
+        rounding), and one snapshot on a ``UniformGrid`` is split into spatial blocks. See
+        :mod:`demcg.parallel`.
 
     Returns
     -------
@@ -103,7 +173,7 @@ def coarse_grain(
     check_sign(sign)
     if contacts not in CONTACT_MODES:
         raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
-    _check_scheduler(scheduler)
+    parallel.check_scheduler(scheduler)
     if not callable(getattr(mesh, "deposit", None)):
         raise ParameterError(f"mesh must be a demcg mesh (UniformGrid, Mesh, OpenFOAMMesh), got {type(mesh).__name__}")
     common = {"kernel": kernel, "sign": sign, "contacts": _effective_contacts(kernel, contacts),
@@ -111,9 +181,10 @@ def coarse_grain(
 
     if isinstance(snapshot_or_iterable, Snapshot):
         snap = snapshot_or_iterable
+        check_support_and_overlap(mesh, snap, kernel)
         for _ in _progress([snap], progress):
             pass
-        sums = mesh.deposit(snap, kernel, contacts=contacts)
+        sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, scheduler=scheduler)
         return Fields(sums, mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis,
                       n_snapshots=1, metadata=_metadata(snap), **common)
 
@@ -121,16 +192,11 @@ def coarse_grain(
         raise ParameterError("coarse_grain takes a Snapshot or an iterable of Snapshots "
                              f"(e.g. demcg.read_series(...)), got {type(snapshot_or_iterable).__name__}")
 
-    avg: TimeAverager | None = None
-    meta: dict[str, Any] = {}
-    for snap in _progress(snapshot_or_iterable, progress):
-        if not isinstance(snap, Snapshot):
-            raise ParameterError(f"the series holds a {type(snap).__name__}, not a Snapshot")
-        if avg is None:
-            meta = _metadata(snap)  # keep no reference to the snapshot itself (bounded memory)
-            avg = TimeAverager(mesh.n_cells, dim=snap.dim, empty_axis=snap.empty_axis, sign=sign, names=names)
-        avg.add(mesh.deposit(snap, kernel, contacts=contacts), snap.time, dim=snap.dim)
-    if avg is None:
-        raise ParameterError("no snapshots to coarse-grain (the series is empty)")
+    total = len(snapshot_or_iterable) if isinstance(snapshot_or_iterable, Sized) else None
+    if total is None and parallel.is_serial(scheduler):  # a lazy series read here: check each snapshot
+        snapshot_or_iterable = _checked(snapshot_or_iterable, mesh, kernel)
+    with _progress_bar(progress, total) as step:
+        avg, meta = parallel.time_average(snapshot_or_iterable, mesh, kernel, contacts=contacts, sign=sign,
+                                          names=names, scheduler=scheduler, on_snapshot=step)
     return Fields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
                   n_snapshots=avg.n, se=avg.standard_errors(), metadata=meta, **common)

@@ -88,6 +88,35 @@ class TimeAverager:
         if time is not None:
             self.times.append(float(time))
 
+    def merge(self, other: TimeAverager) -> None:
+        """Append the snapshots of ``other`` (taken after this one's) to this average.
+
+        Chan, Golub & LeVeque's pairwise update of the running means and squared deviations; equal to
+        adding ``other``'s snapshots one by one (:meth:`add`) to rounding. Used to combine the partial
+        averages of Dask tasks (:mod:`demcg.parallel`).
+        """
+        if other.n == 0:
+            return
+        if (other.n_cells, other.dim, other.names) != (self.n_cells, self.dim, self.names):
+            raise ParameterError("cannot merge averages of different meshes, dimensions or field selections")
+        n = self.n + other.n
+        self._total += other._total
+        for name in self.names:
+            x = other._mean[name]
+            if self.n == 0:
+                self._mean[name] = x.copy()
+                self._m2[name] = other._m2[name].copy()
+                continue
+            delta = x - self._mean[name]
+            if other.n == 1:  # exactly the update of add(): merging one-snapshot averages is bit for bit serial
+                self._mean[name] += delta / n
+                self._m2[name] += delta * (x - self._mean[name])
+                continue
+            self._mean[name] += delta * (other.n / n)
+            self._m2[name] += other._m2[name] + delta * delta * (self.n * other.n / n)
+        self.n = n
+        self.times.extend(other.times)
+
     def mean_sums(self) -> Sums:
         """The averaged sums (total / n)."""
         if self.n == 0:

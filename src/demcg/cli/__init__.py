@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     try:
-        app(args=args, standalone_mode=False)
+        rc = app(args=args, standalone_mode=False)
     except DemcgError as exc:
         if debug:
             raise
@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         typer.echo(f"error: {type(exc).__name__}: {exc} (run with --debug for the traceback)", err=True)
         return 1
-    return 0
+    # with standalone_mode=False click returns the exit code of an Exit (e.g. 130 after Ctrl-C)
+    return rc if isinstance(rc, int) else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -6,9 +6,12 @@ kernel and a mesh from the options and call :func:`demcg.api.coarse_grain`; no p
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import itertools
 import re
-from collections.abc import Iterator
+import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -171,6 +174,20 @@ def _peek(series: Iterator[Snapshot], case: Path) -> tuple[Snapshot, Iterator[Sn
     return first, itertools.chain([first], series)
 
 
+@contextlib.contextmanager
+def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
+               series: Iterator[Snapshot]) -> Iterator[tuple[Any, Any]]:
+    """``--scheduler``: a Dask client for the whole command and a series the workers can read."""
+    from ..parallel import SnapshotSeries, check_scheduler, is_serial, open_scheduler
+
+    check_scheduler(scheduler)
+    if is_serial(scheduler):
+        yield None, series
+        return
+    with open_scheduler(scheduler) as client:
+        yield client, SnapshotSeries(case, times, first=first)
+
+
 def _time_label(t: float) -> str:
     return f"{t:.10g}".replace("+", "")
 
@@ -180,12 +197,102 @@ def _echo(msg: str, quiet: bool) -> None:
         typer.echo(msg)
 
 
+def _interruptible(fn: Callable[..., None]) -> Callable[..., None]:
+    """Ctrl-C (SIGINT) ends the command with ``error: interrupted`` and exit code 130.
+
+    typer turns a KeyboardInterrupt into an exit code that ``standalone_mode=False`` callers receive as a
+    return value, so without this an interrupted run would end silently with status 0. Outputs already
+    written are complete (atomic writes); the one being written is discarded.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> None:
+        try:
+            fn(*args, **kwargs)
+        except KeyboardInterrupt:
+            from . import _state
+
+            if _state.get("debug"):
+                raise
+            typer.echo("error: interrupted", err=True)
+            raise SystemExit(130) from None
+
+    return wrapper
+
+
+VTK_SUFFIXES = (".vti", ".vtu", ".vts", ".vtr", ".vtp", ".vtk")
+
+
+def remove_stale_temporaries(output: Path) -> list[Path]:
+    """Delete the hidden temporary files (``.NAME.XXXX.tmp.EXT``) that a killed run leaves behind."""
+    removed = []
+    for p in output.glob(".fields_*.tmp*"):
+        if p.is_file():
+            with contextlib.suppress(OSError):
+                p.unlink()
+                removed.append(p)
+    return removed
+
+
+def existing_output(stem: Path, n_cells: int, kernel: Any, contacts: str, sign: str, time: float) -> Path | None:
+    """The complete output of an earlier run for this time (``stem`` + any VTK suffix), else ``None``.
+
+    Atomic writes guarantee that a file under its final name is complete; it is still read back, and it
+    must match this run (cell count, kernel, contact attribution, sign convention, time) so that a
+    resumed series never mixes grids or kernels: a mismatch is a :class:`ParameterError`. An unreadable
+    file is recomputed.
+    """
+    import pyvista as pv
+
+    from ..fields import kernel_metadata
+
+    cands = [stem.with_name(stem.name + ext) for ext in VTK_SUFFIXES if stem.with_name(stem.name + ext).is_file()]
+    if not cands:
+        return None
+    path = cands[0]
+    import logging
+
+    try:
+        logging.disable(logging.CRITICAL)  # pyvista reports a bad file through logging too
+        with warnings.catch_warnings(), pv.vtk_verbosity("off"), \
+                pv.VtkErrorCatcher(raise_errors=True, send_to_logging=False):
+            warnings.simplefilter("ignore")
+            ds = pv.read(str(path))
+    except Exception:
+        return None
+    finally:
+        logging.disable(logging.NOTSET)
+    fd = ds.field_data
+
+    def text(key: str) -> str | None:
+        return str(np.asarray(fd[key]).reshape(-1)[0]) if key in fd.keys() else None
+
+    want = {"kernel": str(kernel_metadata(kernel).get("kernel")), "contacts": contacts, "sign_convention": sign}
+    got = {k: text(k) for k in want}
+    if ds.n_cells != n_cells and ds.n_points != n_cells:
+        why = f"has {ds.n_cells} cells, this run's mesh {n_cells}"
+    elif got != want:
+        k = next(k for k in want if got[k] != want[k])
+        why = f"was written with {k} {got[k]!r}, this run uses {want[k]!r}"
+    elif "times" in fd.keys() and not np.isclose(float(np.asarray(fd["times"]).reshape(-1)[0]), time,
+                                                  rtol=1e-9, atol=0.0):
+        why = f"holds time {float(np.asarray(fd['times']).reshape(-1)[0]):g}, not {time:g}"
+    else:
+        return path
+    raise ParameterError(f"--resume: {path} {why}; use another output folder or run without --resume")
+
+
 # ---------------------------------------------------------------------------- commands
 _KERNEL_HELP = "Kernel: heaviside (cell binning, or top-hat with --width), gaussian, lucy, linear."
+_SCHED_HELP = ("Run on Dask: threads, processes (local clusters) or tcp://HOST:PORT (a running scheduler); "
+               "default serial.")
+_RESUME_HELP = ("Continue an interrupted series: keep the per-time files already in the output folder "
+                "(complete, same mesh/kernel/contacts/sign), compute only the missing times.")
 _WIDTH_HELP = ("Kernel width in metres (Gaussian standard deviation; Lucy/linear/top-hat radius), "
                "or in mean particle diameters: 1d, 2.5d.")
 
 
+@_interruptible
 def fields_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
     output: Path = typer.Option(..., "-o", "--output",
@@ -206,17 +313,23 @@ def fields_command(
     time_average: bool = typer.Option(False, "--time-average", help="Write one time-averaged file."),
     select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
+    resume: bool = typer.Option(False, "--resume", help=_RESUME_HELP),
 ) -> None:
     """Coarse-grain a DEM case into VTK fields: one file per time plus a .pvd, or one time average.
 
     With ``-o FILE.nc`` the fields averaged over the selected times go to one netCDF file (xarray).
+    ``--resume`` continues an interrupted series: per-time files already in the output folder (complete,
+    written with the same mesh, kernel, contacts and sign) are kept and not recomputed, the missing
+    times are computed (each snapshot is still read, to know its time), stale temporary files of a
+    killed run are removed and the .pvd lists the whole series.
     """
-    from ..api import coarse_grain
     from ..fields import check_names, check_sign
-    from ..writers.vtk import write_pvd
 
     check_sign(sign)
     names = check_names(select)
+    if resume and (time_average or output.suffix.lower() == ".nc"):
+        raise ParameterError("--resume applies to per-time VTK series (not to --time-average or a .nc file)")
     n_targets = sum([grid is not None, mesh is not None, of_mesh])
     if n_targets != 1:
         raise ParameterError("give exactly one of --grid NXxNYxNZ, --mesh FILE or --openfoam-mesh")
@@ -242,6 +355,15 @@ def fields_command(
     else:
         target = openfoam_mesh(case)
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign}
+    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+        _fields_output(series, target, kern, output, time_average, quiet, kw, resume)
+
+
+def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_average: bool, quiet: bool,
+                   kw: dict[str, Any], resume: bool = False) -> None:
+    from ..api import _effective_contacts, coarse_grain
+    from ..writers.vtk import write_pvd
+
     if output.suffix.lower() == ".nc":  # one netCDF file: the average over the selected times
         f = coarse_grain(series, target, kern, progress=not quiet, **kw)
         path = f.to_netcdf(output)
@@ -255,7 +377,18 @@ def fields_command(
         return
     paths: list[Path] = []
     tlist: list[float] = []
+    if resume:
+        for p in remove_stale_temporaries(output):
+            _echo(f"removed stale temporary file {p}", quiet)
     for snap in series:
+        if resume:
+            done = existing_output(output / f"fields_{_time_label(snap.time)}", target.n_cells, kern,
+                                   _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time)
+            if done is not None:
+                paths.append(done)
+                tlist.append(snap.time)
+                _echo(f"kept {done}", quiet)
+                continue
         f = coarse_grain(snap, target, kern, **kw)
         paths.append(f.to_vtk(output / f"fields_{_time_label(snap.time)}"))
         tlist.append(snap.time)
@@ -264,6 +397,7 @@ def fields_command(
     _echo(f"wrote {pvd} ({len(paths)} times)", quiet)
 
 
+@_interruptible
 def profile_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
     output: Path = typer.Option(..., "-o", "--output", help="Output CSV file."),
@@ -279,6 +413,7 @@ def profile_command(
     contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
     select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
 
@@ -310,12 +445,16 @@ def profile_command(
     others = tuple(a for k, a in enumerate(AXES) if k != ax)
     target = uniform_grid(first, lo, hi, (counts[0], counts[1], counts[2]), others)
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign}
-    next(series)  # the first snapshot again
-    second = next(series, None)
-    if second is None:  # one time: a plain profile, no standard errors
-        f = coarse_grain(first, target, kern, **kw)
-    else:
-        f = coarse_grain(itertools.chain([first, second], series), target, kern, progress=not quiet, **kw)
+    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+        if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
+            f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)
+        else:
+            next(series)  # the first snapshot again
+            second = next(series, None)
+            if second is None:  # one time: a plain profile, no standard errors
+                f = coarse_grain(first, target, kern, **kw)
+            else:
+                f = coarse_grain(itertools.chain([first, second], series), target, kern, progress=not quiet, **kw)
     path = f.to_csv(output)
     _echo(f"wrote {path} ({bins} bins, {f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
 
