@@ -32,6 +32,13 @@ NO_DOCTEST = {"demcg.__main__"}
 # modules that reference/api.md must document as soon as they exist (they were written in parallel)
 PENDING_API_MODULES = (
     "demcg.kernels", "demcg.grid", "demcg.mesh_vtk", "demcg.fields", "demcg.api", "demcg.analysis.fits",
+    "demcg.parallel", "demcg.compat",
+)
+# modules that are not part of the documented API (command-line front ends and engine/reader internals);
+# every other module of the package must have an entry on the API page
+INTERNAL_MODULES = re.compile(
+    r"^demcg\.(__main__|cli(\..*)?|engine|engine\.(items|kfuncs|uniform|unstructured)|analysis"
+    r"|readers\.openfoam\.(case|cloud|forces|lists|mesh))$"
 )
 
 
@@ -92,6 +99,17 @@ def test_api_source_enables_every_existing_module() -> None:
     landed = [m for m in PENDING_API_MODULES if importlib.util.find_spec(m) is not None]
     not_enabled = [m for m in landed if m not in referenced]
     assert not not_enabled, f"modules exist but are still commented out in docs/reference/api.md: {not_enabled}"
+
+
+def test_api_page_documents_every_public_module(site: Path) -> None:
+    """Every importable module of the package (but the internal ones) has its own entry on the API page."""
+    ids = _html_ids(site / "reference" / "api" / "index.html")
+    public = [m for m in _package_modules() if m != "demcg" and not INTERNAL_MODULES.match(m)]
+    for mod in ("demcg.demo", "demcg.analysis.binning", "demcg.analysis.rheology", "demcg.analysis.widthscan",
+                "demcg.writers.openfoam"):
+        assert mod in public
+    missing = [m for m in public if m not in ids]
+    assert not missing, f"public modules without an entry in docs/reference/api.md: {missing}"
 
 
 def test_cli_reference_lists_every_command(site: Path) -> None:
@@ -307,3 +325,105 @@ def test_docstrings_parse_cleanly() -> None:
         f"{k}: {'; '.join(v)}" for k, v in sorted(new.items())
     )
     assert modules, "no ::: blocks found in reference/api.md"
+
+
+# --------------------------------------------------------------------------- the getting-started commands
+GETTING_STARTED = DOCS / "getting-started.md"
+#: a number of the page agrees with the run when |run - page| <= REL * |page| + one unit of its last digit
+REL = 1e-3
+#: numbers below this on the page (force-check residuals) only have to stay below it in the run
+ROUNDOFF = 1e-9
+_NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?(?![\w.])")
+
+
+def console_blocks(text: str) -> list[tuple[str, str]]:
+    """``(command, expected output)`` of every ``$ ...`` line of the page's fenced ``console`` blocks."""
+    pairs: list[tuple[str, str]] = []
+    for block in re.findall(r"^```console\n(.*?)^```", text, flags=re.M | re.S):
+        for chunk in re.split(r"^\$ ", block, flags=re.M)[1:]:
+            cmd, _, out = chunk.partition("\n")
+            pairs.append((cmd.strip(), out))
+    return pairs
+
+
+def run_console(pairs: list[tuple[str, str]], cwd: Path, timeout: float = 300) -> list[str]:
+    """Run the commands in one bash (variables carry over, ``set -e``) in ``cwd``; the stdout of each."""
+    marker = "@@demcg-docs-command@@"
+    script = ["set -e", "export COLUMNS=100"]
+    for cmd, _ in pairs:
+        script += [f"echo {marker}", cmd]
+    env = dict(os.environ, COLUMNS="100", TERM="dumb", MPLBACKEND="Agg")
+    proc = subprocess.run(["bash", "-c", "\n".join(script)], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+    assert proc.returncode == 0, f"a getting-started command failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return proc.stdout.split(marker + "\n")[1:]
+
+
+def page_numbers(text: str) -> list[str]:
+    """The numbers of a command's output, path-like words (with a '/') left out."""
+    return [m for word in text.split() if "/" not in word for m in _NUMBER.findall(word)]
+
+
+def _decimals(s: str) -> int:
+    mant = s.lower().split("e")[0]
+    return len(mant.split(".")[1]) if "." in mant else 0
+
+
+def _agree(page: str, run: str) -> bool:
+    a, b = float(page), float(run)
+    if re.fullmatch(r"[-+]?\d+", page):  # counts (particles, contacts, points, bins): exactly
+        return a == b
+    if abs(a) < ROUNDOFF:
+        return abs(b) < ROUNDOFF
+    exp = int(page.lower().split("e")[1]) if "e" in page.lower() else 0
+    return abs(a - b) <= REL * abs(a) + 10.0 ** (exp - _decimals(page))
+
+
+def test_getting_started_commands_reproduce_the_page(tmp_path: Path) -> None:
+    """The ``console`` blocks of getting-started.md, run as written (bash, COLUMNS=100) in a temporary folder,
+    print the numbers the page shows (integers exactly; others within REL = 0.1 % plus one unit of the last
+    digit shown, e.g. R^2 = 0.9851 to +-0.0011; force residuals only below 1e-9) and write the files the
+    page lists."""
+    text = GETTING_STARTED.read_text(encoding="utf-8")
+    pairs = console_blocks(text)
+    cmds = [c for c, _ in pairs]
+    assert any(c.startswith("demcg demo") for c in cmds), cmds
+    for needed in ("demcg info", "demcg profile", "demcg fit bagnold"):
+        assert any(c.startswith(needed) for c in cmds), f"getting-started.md has no `$ {needed}` command"
+    t0 = time.perf_counter()
+    outputs = run_console(pairs, tmp_path)
+    elapsed = time.perf_counter() - t0
+    assert len(outputs) == len(pairs)
+    checked = 0
+    for (cmd, expected), got in zip(pairs, outputs, strict=True):
+        want, have = page_numbers(expected), page_numbers(got)
+        assert len(want) == len(have), (
+            f"`{cmd}`: the page shows {len(want)} numbers, the run printed {len(have)}:\n{got}")
+        bad = [(w, h) for w, h in zip(want, have, strict=True) if not _agree(w, h)]
+        assert not bad, f"`{cmd}`: numbers differ from the page (page, run): {bad}\n{got}"
+        checked += len(want)
+        for name in re.findall(r"^\s*wrote (\S+)", expected, flags=re.M) + re.findall(
+                r"^plot: (\S+)", expected, flags=re.M):
+            f = tmp_path / name
+            assert f.is_file() and f.stat().st_size > 0, f"`{cmd}` did not write {name}"
+    assert checked >= 40, checked
+    demo = [c for c in cmds if c.startswith("demcg demo")][0]
+    outdir = tmp_path / demo.split("-o")[1].split()[0]
+    for name in ("profile_y.csv", "raw_particles_y.csv", "bagnold_fit.json", "map.pvd", "map_time_average.vti"):
+        assert name in text and (outdir / name).is_file(), name
+    # about 25 s with numba's cache warm on an idle 2-core machine (the first run after an engine change
+    # recompiles); no wall-clock assertion, run_console's timeout bounds it
+    print(f"getting-started commands: {elapsed:.1f} s")
+
+
+def test_console_number_comparison() -> None:
+    """The comparison used above is not vacuous: it catches a changed digit, a missing number, a path."""
+    assert page_numbers("R^2 0.9851 wrote gs/map_4.25.vti 27.623 ± 0.57 3.64e-11") == [
+        "2", "0.9851", "27.623", "0.57", "3.64e-11"]
+    assert _agree("0.9851", "0.9861") and not _agree("0.9851", "0.9875")
+    assert _agree("27.623", "27.640") and not _agree("27.623", "27.70")
+    assert _agree("3.64e-11", "9.9e-10") and not _agree("3.64e-11", "2e-9")
+    assert _agree("5e-05", "5e-05") and not _agree("5e-05", "7e-05")
+    assert _agree("1371", "1371") and not _agree("1371", "1372")
+    pairs = console_blocks("x\n```console\n$ echo 1\n1\n$ echo 2 3\n2 3\n```\n")
+    assert pairs == [("echo 1", "1\n"), ("echo 2 3", "2 3\n")]
