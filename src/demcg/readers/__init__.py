@@ -74,8 +74,11 @@ def select_times(available: Sequence[float], spec: TimesSpec, path: str | Path =
             return [avail[0]]
         if ":" in s:
             lo_s, hi_s = s.split(":", 1)
-            lo = float(lo_s) if lo_s else -float("inf")
-            hi = float(hi_s) if hi_s else float("inf")
+            try:
+                lo = float(lo_s) if lo_s else -float("inf")
+                hi = float(hi_s) if hi_s else float("inf")
+            except ValueError:
+                raise ParameterError(f"bad time range {spec!r}: use T1:T2 with numbers (either may be empty)") from None
             sel = [t for t in avail if lo - 1e-9 * abs(lo if lo_s else 0) <= t <= hi + 1e-9 * abs(hi if hi_s else 0)]
             if not sel:
                 raise InputError(path, f"no output time in {spec}; available: {_fmt_times(avail)}")

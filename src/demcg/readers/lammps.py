@@ -44,7 +44,9 @@ from __future__ import annotations
 
 import glob as _glob
 import gzip
+import math
 import re
+import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,12 +66,57 @@ __all__ = ["detect", "list_times", "read_series", "read_blocks", "DumpBlock"]
 _NUM_RE = re.compile(r"(\d+)")
 
 
-def open_text(path: Path) -> IO[str]:
-    """Open a text file for reading, transparently decompressing ``.gz`` files."""
+class _SafeText:
+    """A text file whose read errors (corrupt gzip stream, I/O error) become :class:`InputError`."""
+
+    def __init__(self, fh: IO[str], path: Path) -> None:
+        self._fh = fh
+        self.path = path
+
+    def _fail(self, exc: BaseException) -> InputError:
+        if isinstance(exc, EOFError) or (self.path.suffix == ".gz" and isinstance(exc, OSError | zlib.error)):
+            why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            return InputError(self.path, f"corrupt or truncated gzip file ({why})")
+        return InputError(self.path, f"cannot read: {getattr(exc, 'strerror', None) or exc}")
+
+    def readline(self) -> str:
+        try:
+            return self._fh.readline()
+        except (OSError, EOFError, zlib.error) as exc:
+            raise self._fail(exc) from None
+
+    def __iter__(self) -> Iterator[str]:
+        while True:
+            line = self.readline()
+            if not line:
+                return
+            yield line
+
+    def read(self) -> str:
+        try:
+            return self._fh.read()
+        except (OSError, EOFError, zlib.error) as exc:
+            raise self._fail(exc) from None
+
+    def close(self) -> None:
+        self._fh.close()
+
+    def __enter__(self) -> _SafeText:
+        return self
+
+    def __exit__(self, *args: object) -> None:
+        self.close()
+
+
+def open_text(path: Path) -> _SafeText:
+    """Open a text file for reading, transparently decompressing ``.gz`` files; read errors (a corrupt
+    gzip stream, ...) raise :class:`InputError` naming the file."""
     try:
         if path.suffix == ".gz":
-            return gzip.open(path, "rt", encoding="utf-8", errors="replace")
-        return open(path, encoding="utf-8", errors="replace")
+            return _SafeText(gzip.open(path, "rt", encoding="utf-8", errors="replace"), path)
+        return _SafeText(open(path, encoding="utf-8", errors="replace"), path)
+    except IsADirectoryError:
+        raise InputError(path, "is a directory, expected a file") from None
     except OSError as exc:
         raise InputError(path, f"cannot open: {exc.strerror or exc}") from None
 
@@ -84,7 +131,7 @@ def head_lines(path: Path, n: int) -> list[str]:
                 if not line:
                     break
                 out.append(line)
-    except (OSError, InputError, EOFError, UnicodeDecodeError, gzip.BadGzipFile):
+    except (OSError, InputError, EOFError, UnicodeDecodeError, zlib.error):
         return []
     return out
 
@@ -92,7 +139,9 @@ def head_lines(path: Path, n: int) -> list[str]:
 def parse_rows(lines: Sequence[str], ncol: int, path: Path, first_line: int, what: str = "row") -> FloatArray:
     """Parse whitespace-separated numeric rows into an (n, ncol) float array.
 
-    ``first_line`` is the 1-based line number of ``lines[0]`` in ``path`` (for error messages).
+    ``first_line`` is the 1-based line number of ``lines[0]`` in ``path`` (for error messages). A row
+    with the wrong number of values, a non-numeric or a non-finite value (nan, inf) raises
+    :class:`InputError` naming the file and line.
     """
     n = len(lines)
     if n == 0:
@@ -100,9 +149,15 @@ def parse_rows(lines: Sequence[str], ncol: int, path: Path, first_line: int, wha
     tokens = " ".join(lines).split()
     if len(tokens) == n * ncol:
         try:
-            return np.array(tokens, dtype=np.float64).reshape(n, ncol)
+            arr = np.array(tokens, dtype=np.float64).reshape(n, ncol)
         except ValueError:
             pass
+        else:
+            if np.all(np.isfinite(arr)):
+                return arr
+            r, c = (int(v[0]) for v in np.nonzero(~np.isfinite(arr)))
+            raise InputError(path, f"value {lines[r].split()[c]!r} in column {c + 1} of the {what} is not "
+                                   "finite (nan or inf)", first_line + r)
     for k, line in enumerate(lines):
         parts = line.split()
         if len(parts) != ncol:
@@ -111,7 +166,7 @@ def parse_rows(lines: Sequence[str], ncol: int, path: Path, first_line: int, wha
             try:
                 float(tok)
             except ValueError:
-                raise InputError(path, f"non-numeric value {tok!r} in {what}", first_line + k) from None
+                raise InputError(path, f"non-numeric value {tok[:30]!r} in {what}", first_line + k) from None
     raise InputError(path, f"cannot parse the {what}s", first_line)  # pragma: no cover
 
 
@@ -172,7 +227,7 @@ def _is_dump(path: Path) -> str | None:
             return "ATOMS"
         if line.startswith("ITEM: ENTRIES"):
             return "ENTRIES"
-    return None
+    return "BROKEN" if head[0].startswith("ITEM: TIMESTEP") else None
 
 
 def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) -> Iterator[DumpBlock]:
@@ -200,11 +255,15 @@ def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) ->
             return s
 
         line = nxt()
+        prev: tuple[int, str] | None = None  # (count, 'NUMBER OF ...') of the block just read
         while line is not None:
             if not line.strip():
                 line = nxt()
                 continue
             if not line.startswith("ITEM:"):
+                if prev is not None:
+                    raise InputError(path, f"more rows than the {prev[1]} ({prev[0]}) of the snapshot before "
+                                           "announce (or a missing 'ITEM: TIMESTEP' line)", lineno)
                 raise InputError(path, f"expected 'ITEM: TIMESTEP', found {line.strip()[:40]!r}", lineno)
             timestep: int | None = None
             time: float | None = None
@@ -219,13 +278,15 @@ def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) ->
                 if item.startswith("TIMESTEP"):
                     s = need("the time step")
                     try:
-                        timestep = int(float(s.split()[0]))
-                    except (ValueError, IndexError):
+                        timestep = int(s.split()[0]) if s.split()[0].isdigit() else int(float(s.split()[0]))
+                    except (ValueError, IndexError, OverflowError):
                         raise InputError(path, f"bad time step {s.strip()!r}", lineno) from None
                 elif item.startswith("TIME"):
                     s = need("the time")
                     try:
                         time = float(s.split()[0])
+                        if not math.isfinite(time):
+                            raise ValueError
                     except (ValueError, IndexError):
                         raise InputError(path, f"bad time {s.strip()!r}", lineno) from None
                 elif item.startswith("UNITS"):
@@ -234,6 +295,8 @@ def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) ->
                     s = need("the number of atoms")
                     try:
                         natoms = int(s.split()[0])
+                        if natoms < 0:
+                            raise ValueError
                     except (ValueError, IndexError):
                         raise InputError(path, f"bad number of atoms/entries {s.strip()!r}", lineno) from None
                 elif item.startswith("BOX BOUNDS"):
@@ -247,6 +310,8 @@ def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) ->
                         try:
                             v = [float(x) for x in s.split()]
                             lo[ax], hi[ax] = v[0], v[1]
+                            if not (math.isfinite(v[0]) and math.isfinite(v[1]) and v[0] <= v[1]):
+                                raise ValueError
                         except (ValueError, IndexError):
                             raise InputError(path, f"bad box bounds {s.strip()!r}", lineno) from None
                 elif item.startswith("ATOMS") or item.startswith("ENTRIES"):
@@ -257,9 +322,11 @@ def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) ->
                     raise InputError(path, f"unknown header item {item[:40]!r}", lineno)
                 line = need("'ITEM: ATOMS' or 'ITEM: ENTRIES'")
                 if not line.startswith("ITEM:"):
-                    raise InputError(path, f"expected an ITEM line, found {line.strip()[:40]!r}", lineno)
+                    raise InputError(path, f"expected an ITEM line (TIMESTEP, NUMBER OF ATOMS, BOX BOUNDS or "
+                                           f"ATOMS), found {line.strip()[:40]!r}", lineno)
             if timestep is None or natoms is None:
-                raise InputError(path, "snapshot header lacks TIMESTEP or NUMBER OF ATOMS/ENTRIES", lineno)
+                what = "ITEM: TIMESTEP" if timestep is None else "ITEM: NUMBER OF ATOMS/ENTRIES"
+                raise InputError(path, f"snapshot header lacks the {what} line", lineno)
             first = lineno + 1
             rows: list[str] = []
             for _ in range(natoms):
@@ -272,6 +339,7 @@ def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) ->
             if parse and (want is None or timestep in want):
                 data = parse_rows(rows, len(columns), path, first, what="row")
             yield DumpBlock(path, timestep, kind, columns, data, lo.copy(), hi.copy(), flags, first, time)
+            prev = (natoms, "NUMBER OF " + ("ATOMS" if kind == "ATOMS" else "ENTRIES"))
             line = nxt()
 
 
@@ -364,7 +432,9 @@ def parse_script(files: Sequence[Path]) -> Script:
                     sc.fixes[w[1]] = w[2:]
                     if w[3] == "gravity" and len(w) >= 9 and w[5] == "vector":
                         vec = np.array([float(x) for x in w[6:9]])
-                        sc.gravity = float(w[4]) * vec / np.linalg.norm(vec)
+                        g = float(w[4]) * vec / np.linalg.norm(vec) if np.linalg.norm(vec) > 0 else None
+                        if g is not None and np.all(np.isfinite(g)):
+                            sc.gravity = g
                 elif w[0] == "boundary" and len(w) >= 4:
                     sc.boundary = (w[1], w[2], w[3])
                 elif w[0] == "pair_style" and len(w) >= 2 and sc.pair_style is None:
@@ -552,6 +622,8 @@ def _particle_files(path: Path) -> list[Path]:
                 return sorted(files, key=_sort_key)
         raise InputError(path, "no LAMMPS/LIGGGHTS particle dump (ITEM: ATOMS) in this folder")
     kind = _is_dump(path)
+    if kind == "BROKEN":  # a dump whose header is damaged: let read_blocks say what is wrong
+        return [path]
     if kind != "ATOMS":
         raise InputError(path, "not a LAMMPS/LIGGGHTS particle dump (no 'ITEM: ATOMS' header)"
                          if kind is None else "this is a dump local file; give the particle dump")
@@ -712,6 +784,9 @@ def _build(block: DumpBlock, ser: _Series, loc: _LocalIndex, opts: dict[str, Any
     if "id" not in cmap:
         raise missing("the atom id (id)")
     ids_f = col("id")
+    if n and not np.all((ids_f == np.floor(ids_f)) & (np.abs(ids_f) < 2**62)):
+        k = int(np.argmin(ids_f == np.floor(ids_f)))
+        raise InputError(path, f"atom id {ids_f[k]!r} is not an integer", block.line + k)
     ids = ids_f.astype(np.int64)
     pos = np.zeros((n, 3))
     for ax, a in enumerate("xyz"):

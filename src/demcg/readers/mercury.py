@@ -111,6 +111,9 @@ def detect(path: Path) -> bool:
         name = p.name.removesuffix(".gz")
         if not name.endswith(_EXTS):
             return False
+        if name.endswith(".data"):  # named .data: a broken header is reported by the reader, not ignored
+            head = head_lines(p, 1)
+            return bool(head) and len(head[0].split()) in (6, 8)
         if name.endswith(".restart"):
             head = head_lines(p, 1)
             if not head or not head[0].startswith("MercuryDPM"):
@@ -150,9 +153,18 @@ class Restart:
 def _kv(words: Sequence[str], key: str, n: int, path: Path, line: int) -> list[float]:
     try:
         k = list(words).index(key)
-        return [float(x) for x in words[k + 1 : k + 1 + n]]
+        vals = [float(x) for x in words[k + 1 : k + 1 + n]]
+        if len(vals) != n or not all(np.isfinite(vals)):
+            raise ValueError
+        return vals
     except (ValueError, IndexError):
         raise InputError(path, f"expected '{key}' followed by {n} number(s)", line) from None
+
+
+def _int(v: float, key: str, path: Path, line: int) -> int:
+    if not (np.isfinite(v) and v == np.floor(v)):
+        raise InputError(path, f"'{key}' {v!r} is not an integer", line)
+    return int(v)
 
 
 def read_restart(path: Path) -> Restart:
@@ -186,14 +198,15 @@ def read_restart(path: Path) -> Restart:
             if remaining > 0:
                 remaining -= 1
                 if mode == "Particles":
-                    v = _kv(w, "indSpecies", 1, path, lineno)
-                    sp.append(int(v[0]))
+                    sp.append(_int(_kv(w, "indSpecies", 1, path, lineno)[0], "indSpecies", path, lineno))
                     rad.append(_kv(w, "radius", 1, path, lineno)[0])
                     inv.append(_kv(w, "invMass", 1, path, lineno)[0])
                 elif mode == "Species" and "density" in w and "id" in w:
-                    dens[int(_kv(w, "id", 1, path, lineno)[0])] = _kv(w, "density", 1, path, lineno)[0]
+                    dens[_int(_kv(w, "id", 1, path, lineno)[0], "id", path, lineno)] = _kv(w, "density", 1, path,
+                                                                                       lineno)[0]
                 elif mode == "Walls":
-                    walls.append(f"{w[0]}{int(_kv(w, 'id', 1, path, lineno)[0])}" if "id" in w else w[0])
+                    walls.append(f"{w[0]}{_int(_kv(w, 'id', 1, path, lineno)[0], 'id', path, lineno)}" if "id" in w
+                                 else w[0])
                 elif mode == "Boundaries" and w[0] == "PeriodicBoundary":
                     nrm = np.abs(np.array(_kv(w, "normal", 3, path, lineno)))
                     if nrm.max() > 0:
@@ -213,7 +226,9 @@ def read_restart(path: Path) -> Restart:
                 if "time" in w:
                     time = _kv(w, "time", 1, path, lineno)[0]
             elif key == "systemDimensions":
-                dim = int(_kv(w, "systemDimensions", 1, path, lineno)[0])
+                dim = _int(_kv(w, "systemDimensions", 1, path, lineno)[0], "systemDimensions", path, lineno)
+                if dim not in (2, 3):
+                    raise InputError(path, f"systemDimensions {dim} is not 2 or 3", lineno)
                 if "gravity" in w:
                     grav = np.array(_kv(w, "gravity", 3, path, lineno))
             elif key in ("Species", "Walls", "Boundaries", "Particles", "Interactions") and len(w) >= 2:
@@ -244,6 +259,7 @@ class _Block:
 def _data_blocks(path: Path, want: set[float] | None, parse: bool = True) -> Iterator[_Block]:
     with open_text(path) as fh:
         lineno = 0
+        prev: tuple[int, int, int] | None = None  # (header line, columns, N) of the block just read
         while True:
             line = fh.readline()
             if not line:
@@ -257,9 +273,15 @@ def _data_blocks(path: Path, want: set[float] | None, parse: bool = True) -> Ite
             except ValueError:
                 raise InputError(path, f"expected a block header 'N t xmin ... zmax', found {line.strip()[:40]!r}",
                                  lineno) from None
-            if len(hdr) not in (6, 8) or hdr[0] != int(hdr[0]) or hdr[0] < 0:
+            if prev is not None and len(hdr) == prev[1]:
+                raise InputError(path, f"more particle lines than the block header at line {prev[0]} announces "
+                                       f"(N = {prev[2]})", lineno)
+            if len(hdr) not in (6, 8):
                 raise InputError(path, f"expected a block header 'N t xmin ... zmax' (8 numbers), found "
                                        f"{len(hdr)} numbers", lineno)
+            if not all(np.isfinite(hdr)) or hdr[0] != np.floor(hdr[0]) or hdr[0] < 0 or hdr[0] > 2**40:
+                raise InputError(path, "bad block header: N must be a non-negative integer and all values finite "
+                                       f"(found {line.strip()[:60]!r})", lineno)
             n = int(hdr[0])
             ncol = 14 if len(hdr) == 8 else 8
             first = lineno + 1
@@ -275,6 +297,7 @@ def _data_blocks(path: Path, want: set[float] | None, parse: bool = True) -> Ite
             if parse and (want is None or _has(want, hdr[1])):
                 data = parse_rows(rows, ncol, path, first, what="particle line")
             yield _Block(hdr[1], hdr, data, first)
+            prev = (first - 1, ncol, n)
 
 
 def _has(want: set[float], t: float) -> bool:

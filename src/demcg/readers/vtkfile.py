@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import glob as _glob
 import re
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -77,7 +78,8 @@ def _files(path: Path) -> list[Path]:
         files = sorted(q for q in path.iterdir() if q.suffix in EXTS)
     else:
         return [path]
-    files = [f for f in files if f.suffix in EXTS and not _is_bbox(f)]
+    # hidden files are skipped: e.g. the temporary files of an interrupted atomic write (.NAME.XXXX.tmp.vtu)
+    files = [f for f in files if f.suffix in EXTS and not _is_bbox(f) and not f.name.startswith(".")]
     if not files:
         raise InputError(path, "no particle VTK files (.vtk, .vtp, .vtu) here")
     groups: dict[str, list[Path]] = {}
@@ -105,12 +107,26 @@ def detect(path: Path) -> bool:
 
 
 def _read(path: Path) -> Any:
+    import logging
+
     import pyvista as pv
 
+    if path.suffix == ".vtk":
+        _check_legacy(path)
     try:
-        mesh = pv.read(str(path))
+        # VTK reports a bad file on stderr and through logging; turn that into one InputError
+        logging.disable(logging.CRITICAL)
+        with warnings.catch_warnings(), pv.vtk_verbosity("off"), \
+                pv.VtkErrorCatcher(raise_errors=True, send_to_logging=False):
+            warnings.simplefilter("ignore")
+            mesh = pv.read(str(path))
     except Exception as exc:  # vtk raises many kinds
-        raise InputError(path, f"cannot read as VTK: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+        msg = [ln for ln in str(exc).splitlines() if ln.strip() and not ln.startswith("ERROR: In ")]
+        first = msg[0].split("): ", 1)[-1].strip() if msg else type(exc).__name__
+        first = re.sub(r"\s*\(0x[0-9a-fA-F]+\)", "", first)
+        raise InputError(path, f"cannot read as VTK: {first[:120]}") from None
+    finally:
+        logging.disable(logging.NOTSET)
     if isinstance(mesh, pv.MultiBlock):
         blocks = [b for b in mesh if b is not None and b.n_points]
         if len(blocks) != 1:
@@ -119,12 +135,109 @@ def _read(path: Path) -> Any:
     return mesh
 
 
+_LEGACY_PER_POINT = {"VECTORS": 3, "NORMALS": 3, "TENSORS": 9, "TENSORS6": 6}
+
+
+def _check_legacy(path: Path) -> None:
+    """Check that every section of a legacy ASCII ``.vtk`` file holds as many numbers as its header says.
+
+    VTK's legacy reader fills a truncated file with zeros without an error; this walk catches that (and
+    non-numeric entries) and names the line. Binary legacy files and unknown sections are not checked.
+    """
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputError(path, f"cannot read: {exc.strerror}") from None
+    if not data.strip():
+        raise InputError(path, "file is empty")
+    lines = data.split(b"\n")
+    if not lines[0].startswith(b"# vtk DataFile"):
+        raise InputError(path, "line 1: not a legacy VTK file (no '# vtk DataFile Version' header)")
+    if len(lines) < 4 or lines[2].strip().upper() != b"ASCII":
+        return
+    n = len(lines)
+    k = 4
+
+    def numbers(count: int, start: int, what: str) -> int:
+        """Consume ``count`` numbers from line ``start``; return the next line index."""
+        got = 0
+        i = start
+        while got < count:
+            if i >= n:
+                raise InputError(path, f"line {n}: file ends inside {what}: {got} of {count} numbers (truncated?)")
+            toks = lines[i].split()
+            for t in toks:
+                try:
+                    float(t)
+                except ValueError:
+                    raise InputError(path, f"line {i + 1}: {t[:20].decode('ascii', 'replace')!r} in {what} is not a "
+                                           f"number ({got} of {count} numbers read)") from None
+                got += 1
+            i += 1
+        if got != count:
+            raise InputError(path, f"line {i}: {what} holds {got} numbers, expected {count}")
+        return i
+
+    npts = 0
+    try:
+        while k < n:
+            w = lines[k].split()
+            if not w:
+                k += 1
+                continue
+            key = w[0].decode("ascii", "replace").upper()
+            if key == "POINTS":
+                npts = int(w[1])
+                k = numbers(3 * npts, k + 1, "POINTS")
+            elif key in ("VERTICES", "LINES", "POLYGONS", "TRIANGLE_STRIPS", "CELLS"):
+                k += 1
+                if k < n and lines[k].split()[:1] == [b"OFFSETS"]:
+                    k = numbers(int(w[1]), k + 1, f"{key} OFFSETS")
+                    if k < n and lines[k].split()[:1] == [b"CONNECTIVITY"]:
+                        k = numbers(int(w[2]), k + 1, f"{key} CONNECTIVITY")
+                else:
+                    k = numbers(int(w[2]), k, key)
+            elif key == "CELL_TYPES":
+                k = numbers(int(w[1]), k + 1, key)
+            elif key in ("POINT_DATA", "CELL_DATA"):
+                npts = int(w[1])
+                k += 1
+            elif key == "FIELD":
+                k += 1
+                for _ in range(int(w[2])):
+                    while k < n and not lines[k].split():
+                        k += 1
+                    if k >= n:
+                        raise InputError(path, f"line {n}: file ends inside a FIELD block (truncated?)")
+                    a = lines[k].split()
+                    k = numbers(int(a[1]) * int(a[2]), k + 1, f"array {a[0].decode('ascii', 'replace')}")
+            elif key == "SCALARS":
+                ncomp = int(w[3]) if len(w) > 3 else 1
+                k += 1
+                if k < n and lines[k].split()[:1] == [b"LOOKUP_TABLE"]:
+                    k += 1
+                k = numbers(ncomp * npts, k, f"SCALARS {w[1].decode('ascii', 'replace')}")
+            elif key in _LEGACY_PER_POINT:
+                k = numbers(_LEGACY_PER_POINT[key] * npts, k + 1, f"{key} {w[1].decode('ascii', 'replace')}")
+            elif key == "METADATA":
+                return  # free-form block: stop checking
+            else:
+                return  # a section this walk does not know: leave it to VTK
+    except (IndexError, ValueError):
+        raise InputError(path, f"line {k + 1}: malformed legacy VTK header line "
+                               f"{lines[k][:40].decode('ascii', 'replace')!r}") from None
+
+
 def _field_time(mesh: Any) -> float | None:
     for key in ("TIME", "TimeValue", "time", "Time"):
         if key in mesh.field_data:
             arr = np.asarray(mesh.field_data[key]).reshape(-1)
             if arr.size:
-                return float(arr[0])
+                try:
+                    t = float(arr[0])
+                except (TypeError, ValueError):
+                    return None
+                return t if np.isfinite(t) else None
     return None
 
 
@@ -150,7 +263,10 @@ def _items(path: Path, opts: dict[str, Any]) -> list[_Item]:
             fname = ds.get("file")
             if fname is None:
                 continue
-            tv = float(ds.get("timestep", len(items)))
+            try:
+                tv = float(ds.get("timestep", len(items)))
+            except ValueError:
+                raise InputError(path, f"data set {fname!r} has a non-numeric timestep") from None
             items.append(_Item(path.parent / fname, tv, tv))
         if not items:
             raise InputError(path, "the .pvd collection lists no data sets")
@@ -180,12 +296,17 @@ def _xml_or_legacy_time(f: Path) -> float | None:
     except OSError:
         return None
     m = re.search(rb'Name="(?:TIME|TimeValue)"[^>]*>\s*([-+0-9.eE]+)', head)
-    if m:
-        return float(m.group(1))
-    m = re.search(rb"\n(?:TIME|TimeValue) 1 1 \w+\s*\n\s*([-+0-9.eE]+)", head) if f.suffix == ".vtk" else None
-    if m:
-        return float(m.group(1))
-    return None
+    if m is None and f.suffix == ".vtk":
+        m = re.search(rb"\n(?:TIME|TimeValue) 1 1 \w+\s*\n\s*([-+0-9.eE]+)", head)
+    if m is None:
+        return None
+    try:
+        t = float(m.group(1))
+    except ValueError:
+        raise InputError(f, f"TIME field value {m.group(1)[:20].decode('ascii', 'replace')!r} is not a number") from None
+    if not np.isfinite(t):
+        raise InputError(f, f"TIME field value {t!r} is not finite")
+    return t
 
 
 def list_times(path: Path, **options: Any) -> list[float]:

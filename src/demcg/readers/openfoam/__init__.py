@@ -30,7 +30,7 @@ def detect(path: Path) -> bool:
     try:
         found = find_root(Path(path))
         if found is None:
-            return False
+            return looks_like_case(Path(path))
         root, tname = found
         if tname is not None:
             return (Path(path) / "lagrangian").is_dir()
@@ -45,6 +45,23 @@ def detect(path: Path) -> bool:
         return False
     except OSError:
         return False
+
+
+def looks_like_case(p: Path) -> bool:
+    """A directory with OpenFOAM's layout (``constant/polyMesh`` or ``<time>/lagrangian``) but no
+    ``system/controlDict``: detected, so that the reader can say the controlDict is missing."""
+    if not p.is_dir() or (p / "system" / "controlDict").is_file():
+        return False
+    if (p / "constant" / "polyMesh").is_dir():
+        return True
+    for d in p.iterdir():
+        if d.is_dir() and (d / "lagrangian").is_dir():
+            try:
+                float(d.name)
+            except ValueError:
+                continue
+            return True
+    return False
 
 
 def _check_opts(options: dict[str, Any]) -> None:

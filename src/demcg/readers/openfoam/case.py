@@ -44,7 +44,30 @@ def _foam_dict(path: Path) -> dict[str, Any]:
         d: Any = FoamFile(path).as_dict()
         return dict(d)
     except Exception as exc:
-        raise InputError(path, f"cannot parse: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+        first = str(exc).strip().splitlines()[0].rstrip(": ") if str(exc).strip() else type(exc).__name__
+        raise InputError(path, f"cannot parse ({first})") from None
+
+
+def _float(d: dict[str, Any], key: str, path: Path) -> float:
+    """``d[key]`` as a finite float, else an :class:`InputError` naming ``path``."""
+    v = d[key]
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise InputError(path, f"entry {key} = {str(v)[:30]!r} is not a number") from None
+    if not math.isfinite(x):
+        raise InputError(path, f"entry {key} = {v!r} is not finite")
+    return x
+
+
+def _vector(v: Any, path: Path, key: str) -> FloatArray:
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(path, f"entry {key} is not a vector of numbers") from None
+    if not np.all(np.isfinite(a)):
+        raise InputError(path, f"entry {key} is not finite")
+    return a
 
 
 def find_root(path: Path) -> tuple[Path, str | None] | None:
@@ -89,6 +112,10 @@ class FoamCase:
     def __init__(self, path: str | Path, cloud: str | None = None) -> None:
         found = find_root(Path(path))
         if found is None:
+            if Path(path).is_dir() and ((Path(path) / "constant" / "polyMesh").is_dir()
+                                        or any((d / "lagrangian").is_dir() for d in Path(path).iterdir())):
+                raise InputError(Path(path) / "system" / "controlDict",
+                                 "file is missing (the folder looks like an OpenFOAM case otherwise)")
             raise InputError(path, "not an OpenFOAM case (no system/controlDict)")
         self.root, self.only_time = found
         self.cloud = cloud or self._detect_cloud()
@@ -169,7 +196,7 @@ class FoamCase:
         if f.is_file():
             d = _foam_dict(f)
             if "value" in d:
-                return float(d["value"])
+                return _float(d, "value", f)
         return e.value
 
     def time_dict(self, e: TimeEntry) -> dict[str, Any]:
@@ -186,10 +213,17 @@ class FoamCase:
         if e is not None:
             d = self.time_dict(e)
             if "deltaT" in d:
-                return float(d["deltaT"])
+                dt = _float(d, "deltaT", e.dirs[0] / "uniform" / "time")
+                if dt <= 0:
+                    raise InputError(e.dirs[0] / "uniform" / "time", f"deltaT = {dt!r} is not positive")
+                return dt
+        cd = self.root / "system" / "controlDict"
         if "deltaT" not in self.control_dict:
-            raise InputError(self.root / "system" / "controlDict", "no deltaT entry")
-        return float(self.control_dict["deltaT"])
+            raise InputError(cd, "no deltaT entry")
+        dt = _float(self.control_dict, "deltaT", cd)
+        if dt <= 0:
+            raise InputError(cd, f"deltaT = {dt!r} is not positive")
+        return dt
 
     @cached_property
     def cloud_properties(self) -> dict[str, Any]:
@@ -201,7 +235,12 @@ class FoamCase:
         if not f.is_file():
             return None
         v = _foam_dict(f).get("value")
-        return None if v is None else np.asarray(v, dtype=np.float64).reshape(3)
+        if v is None:
+            return None
+        g = _vector(v, f, "value")
+        if g.shape != (3,):
+            raise InputError(f, f"gravity value has {g.size} components, expected 3")
+        return g
 
     @cached_property
     def rho_inf(self) -> float | None:
@@ -278,6 +317,8 @@ class FoamCase:
         if not f.is_file():
             return out
         bf = _foam_dict(f).get("boundaryField", {})
+        if not isinstance(bf, dict):
+            raise InputError(f, "boundaryField is not a dictionary")
         for w in self.wall_patches:
             d = bf.get(w)
             if not isinstance(d, dict):
@@ -287,7 +328,7 @@ class FoamCase:
             v = d.get("value")
             if v is None:
                 continue
-            arr = np.asarray(v, dtype=np.float64)
+            arr = _vector(v, f, f"boundaryField {w} value")
             if arr.shape == (3,):
                 out[w] = arr
             elif arr.ndim == 2 and arr.shape[1] == 3 and len(arr):

@@ -15,7 +15,7 @@ from ...errors import InputError, ParameterError
 from ...snapshot import Contacts, Particles, Snapshot, Walls, minimum_image
 from .case import FoamCase, TimeEntry
 from .forces import ContactModel, contact_model, pair_force, wall_force
-from .lists import open_list, parse_field_field_body, parse_list_body, read_field_field, read_list
+from .lists import as_labels, open_list, parse_field_field_body, parse_list_body, read_field_field, read_list
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -82,9 +82,19 @@ def _per_parcel(cdir: Path, name: str, width: int, n: int | None, required: bool
         return None
     fl = open_list(p)
     counter[0] += fl.nbytes
+    if n is not None and fl.uniform and fl.count != n:  # check before expanding N{v}
+        raise InputError(p, f"has {fl.count} entries but the other cloud files have {n}")
     a = parse_list_body(fl, width)
     if n is not None and a.shape[0] != n:
         raise InputError(p, f"has {a.shape[0]} entries but the other cloud files have {n}")
+    return a
+
+
+def _positive(a: FloatArray, path: Path, what: str) -> FloatArray:
+    """``a`` unchanged if every entry is > 0, else an :class:`InputError` naming the entry."""
+    if a.size and not np.all(a > 0):
+        k = int(np.argmin(a > 0))
+        raise InputError(path, f"entry {k}: {what} {float(a[k])!r} is not positive")
     return a
 
 
@@ -116,22 +126,28 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
     out: dict[str, Any] = {"x": x, "n": n}
     oid = get("origId")
     assert oid is not None
-    out["orig_id"] = oid[:, 0].astype(np.int64)
+    out["orig_id"] = as_labels(oid[:, 0], cdir / "origId", "origId")
     op = get("origProcId", required=False)
-    out["orig_proc"] = np.zeros(n, np.int64) if op is None else op[:, 0].astype(np.int64)
+    out["orig_proc"] = np.zeros(n, np.int64) if op is None else as_labels(op[:, 0], cdir / "origProcId",
+                                                                           "origProcId")
     d = get("d")
     assert d is not None
-    out["d"] = d[:, 0]
+    out["d"] = _positive(d[:, 0], cdir / "d", "diameter")
     rho = get("rho", required=False)
     if rho is None:
         rho0 = case.cloud_properties.get("constantProperties", {}).get("rho0")
         if rho0 is None:
             raise InputError(cdir / "rho", "file is missing and constantProperties has no rho0")
-        out["rho"] = np.full(n, float(rho0))
+        try:
+            out["rho"] = _positive(np.full(n, float(rho0)), case.root / "constant" / f"{case.cloud}Properties",
+                                   "rho0")
+        except (TypeError, ValueError):
+            raise InputError(case.root / "constant" / f"{case.cloud}Properties",
+                             f"constantProperties rho0 {rho0!r} is not a number") from None
     else:
-        out["rho"] = rho[:, 0]
+        out["rho"] = _positive(rho[:, 0], cdir / "rho", "density")
     npart = get("nParticle", required=False)
-    out["n_particle"] = np.ones(n) if npart is None else npart[:, 0]
+    out["n_particle"] = np.ones(n) if npart is None else _positive(npart[:, 0], cdir / "nParticle", "nParticle")
     out["U"] = get("U", 3)
     L = get("angularMomentum", 3, required=False)
     out["L"] = np.zeros((n, 3)) if L is None else L
@@ -159,8 +175,8 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
             if not np.array_equal(p[0], c0):  # type: ignore[index]
                 raise InputError(cdir / nm, f"record counts per parcel disagree with {_PAIR_FILES[0]}")
         out["pair_counts"] = c0
-        out["pair_proc"] = pairs[0][1][:, 0].astype(np.int64)  # type: ignore[index]
-        out["pair_id"] = pairs[1][1][:, 0].astype(np.int64)  # type: ignore[index]
+        out["pair_proc"] = as_labels(pairs[0][1][:, 0], cdir / _PAIR_FILES[0], "origProcId")  # type: ignore[index]
+        out["pair_id"] = as_labels(pairs[1][1][:, 0], cdir / _PAIR_FILES[1], "origId")  # type: ignore[index]
         out["pair_xi"] = pairs[2][1]  # type: ignore[index]
     else:
         out["pair_counts"] = np.zeros(n, np.int64)
@@ -205,6 +221,11 @@ def _coordinates_to_positions(case: FoamCase, time_dir: Path, path: Path, co: Fl
 
 def read_raw(case: FoamCase, e: TimeEntry) -> RawCloud:
     """Read and merge the cloud files of one output time."""
+    if case.decomposed:  # every processor writes every time; a missing one is still being written
+        for proc in case.processors:
+            if not (proc / e.name).is_dir():
+                raise InputError(proc / e.name, "time directory is missing on this processor while the others "
+                                                "have it (still being written?)")
     parts = []
     for tdir in e.dirs:
         cdir = tdir / "lagrangian" / case.cloud
@@ -230,7 +251,8 @@ def read_raw(case: FoamCase, e: TimeEntry) -> RawCloud:
     sk = keys[order]
     if n and np.any(sk[1:] == sk[:-1]):
         k = int(sk[1:][sk[1:] == sk[:-1]][0])
-        raise InputError(source, f"two parcels have the same (origProcId, origId) = ({k // ID_STRIDE}, {k % ID_STRIDE})")
+        where = parts[0][0] / "origId" if len(parts) == 1 else source
+        raise InputError(where, f"two parcels have the same (origProcId, origId) = ({k // ID_STRIDE}, {k % ID_STRIDE})")
     pair_counts = cat("pair_counts")
     pair_owner = np.repeat(np.arange(n), pair_counts)
     pkeys = cat("pair_proc") * ID_STRIDE + cat("pair_id")

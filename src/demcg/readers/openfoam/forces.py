@@ -103,6 +103,24 @@ def _get(d: dict[str, Any], key: str, path: Path, where: str, default: Any = Non
     raise InputError(path, f"{where} has no entry {key}")
 
 
+def _num(d: Any, key: str, path: Path, where: str, default: float | None = None) -> float:
+    """``d[key]`` as a float; a missing entry (without default) or a non-number is an :class:`InputError`."""
+    if not isinstance(d, dict):
+        raise InputError(path, f"{where} is not a dictionary")
+    if key not in d:
+        if default is not None:
+            return default
+        raise InputError(path, f"{where} has no entry {key}")
+    v = d[key]
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise InputError(path, f"{where} entry {key} = {str(v)[:30]!r} is not a number") from None
+    if not np.isfinite(x):
+        raise InputError(path, f"{where} entry {key} = {v!r} is not finite")
+    return x
+
+
 def _flag(v: Any) -> bool:
     if isinstance(v, str):
         return v.lower() in ("yes", "on", "true", "y")
@@ -112,36 +130,44 @@ def _flag(v: Any) -> bool:
 def contact_model(props: dict[str, Any], wall_patches: list[str], path: Path) -> ContactModel:
     """Parse the collision model of ``constant/<cloud>Properties`` (already as nested dicts)."""
     cp = _get(props, "constantProperties", path, "the file")
-    E = float(_get(cp, "youngsModulus", path, "constantProperties"))
-    nu = float(_get(cp, "poissonsRatio", path, "constantProperties"))
+    E = _num(cp, "youngsModulus", path, "constantProperties")
+    nu = _num(cp, "poissonsRatio", path, "constantProperties")
     sub = _get(props, "subModels", path, "the file")
+    if not isinstance(sub, dict):
+        raise InputError(path, "subModels is not a dictionary")
     cm = str(sub.get("collisionModel", "none"))
     if cm != "pairCollision":
         raise InputError(path, f"collisionModel {cm} is not supported (only pairCollision)")
     pcc = _get(sub, "pairCollisionCoeffs", path, "subModels")
+    if not isinstance(pcc, dict):
+        raise InputError(path, "pairCollisionCoeffs is not a dictionary")
     pm = str(_get(pcc, "pairModel", path, "pairCollisionCoeffs"))
     if pm not in PAIR_MODELS:
         raise InputError(path, f"pairModel {pm} is not supported ({', '.join(PAIR_MODELS)})")
     pd = _get(pcc, pm + "Coeffs", path, "pairCollisionCoeffs")
-    if "forceRampTime" in pd and float(pd["forceRampTime"]) > 0:
+    where = pm + "Coeffs"
+    if _num(pd, "forceRampTime", path, where, 0.0) > 0:
         raise InputError(path, "forceRampTime > 0 (v2312 force ramp) is not supported")
-    pair = PairCoeffs(E, nu, float(pd["alpha"]), float(pd["b"]), float(pd["mu"]),
-                      float(pd.get("cohesionEnergyDensity", 0.0)), _flag(pd.get("useEquivalentSize", False)),
-                      float(pd.get("volumeFactor", 1.0)))
+    pair = PairCoeffs(E, nu, _num(pd, "alpha", path, where), _num(pd, "b", path, where),
+                      _num(pd, "mu", path, where), _num(pd, "cohesionEnergyDensity", path, where, 0.0),
+                      _flag(pd.get("useEquivalentSize", False)), _num(pd, "volumeFactor", path, where, 1.0))
     wm = str(_get(pcc, "wallModel", path, "pairCollisionCoeffs"))
     if wm not in WALL_MODELS:
         raise InputError(path, f"wallModel {wm} is not supported ({', '.join(WALL_MODELS)})")
     wd = _get(pcc, wm + "Coeffs", path, "pairCollisionCoeffs")
+    if not isinstance(wd, dict):
+        raise InputError(path, f"{wm}Coeffs is not a dictionary")
     walls: dict[str, WallCoeffs] = {}
     for w in wall_patches:
         src = wd if wm == "wallSpringSliderDashpot" else wd.get(w)
         if not isinstance(src, dict):
             raise InputError(path, f"{wm}Coeffs has no sub-dictionary for wall patch {w}")
-        walls[w] = WallCoeffs(E, nu, float(src["youngsModulus"]), float(src["poissonsRatio"]),
-                              float(src["alpha"]), float(src["b"]), float(src["mu"]),
-                              float(src.get("cohesionEnergyDensity", 0.0)))
+        ww = f"{wm}Coeffs" + ("" if src is wd else f" {w}")
+        walls[w] = WallCoeffs(E, nu, _num(src, "youngsModulus", path, ww), _num(src, "poissonsRatio", path, ww),
+                              _num(src, "alpha", path, ww), _num(src, "b", path, ww), _num(src, "mu", path, ww),
+                              _num(src, "cohesionEnergyDensity", path, ww, 0.0))
     return ContactModel(pm, wm, pair, walls, _flag(wd.get("useEquivalentSize", False)),
-                        float(wd.get("volumeFactor", 1.0)))
+                        _num(wd, "volumeFactor", path, f"{wm}Coeffs", 1.0))
 
 
 def _dot(a: FloatArray, b: FloatArray) -> FloatArray:

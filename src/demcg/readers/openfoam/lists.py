@@ -30,6 +30,7 @@ from ...errors import InputError
 
 __all__ = [
     "FoamListFile",
+    "as_labels",
     "read_header",
     "read_list",
     "read_field_field",
@@ -41,6 +42,9 @@ _STRIP = bytes.maketrans(b"(){}", b"    ")
 # field-fields: '{' marks a uniform sub-list; turn it into a 'nan' token the walk recognises
 _STRIP_FF = bytes.maketrans(b"()}", b"   ")
 _HEADER_KV = re.compile(rb"^\s*(\w+)\s+([^;]*);", re.M)
+_COUNT_RE = re.compile(rb"(\d+)\s*([({])")
+MAX_COUNT = 2**31 - 1  # OpenFOAM labels are 32-bit
+_TEXT = bytes(range(32, 127)) + b"\t\n\r\f\v"  # bytes an ASCII list may hold
 
 
 @dataclass
@@ -61,6 +65,7 @@ class FoamListFile:
     count: int
     uniform: bool
     body: bytes
+    body_line: int = 1  # 1-based line number of the first byte of ``body`` in the file
 
     @property
     def nbytes(self) -> int:
@@ -94,7 +99,8 @@ def read_header(data: bytes, path: Path) -> tuple[dict[str, str], int]:
     b = data.find(b"}", a)
     if a < 0 or b < 0:
         raise InputError(path, "unterminated FoamFile header")
-    hdr = {k.decode(): v.decode().strip().strip('"') for k, v in _HEADER_KV.findall(data[a + 1 : b])}
+    hdr = {k.decode("ascii", "replace"): v.decode("ascii", "replace").strip().strip('"')
+           for k, v in _HEADER_KV.findall(data[a + 1 : b])}
     return hdr, b + 1
 
 
@@ -104,48 +110,107 @@ def open_list(path: Path) -> FoamListFile:
         data = path.read_bytes()
     except FileNotFoundError:
         raise InputError(path, "file is missing") from None
+    except IsADirectoryError:
+        raise InputError(path, "is a directory, expected a list file") from None
     except OSError as exc:
         raise InputError(path, f"cannot read: {exc.strerror}") from None
+    if not data.strip():
+        raise InputError(path, "file is empty (still being written?)")
     hdr, pos = read_header(data, path)
     fmt = hdr.get("format", "ascii")
     if fmt != "ascii":
         raise InputError(path, f"format {fmt} is not supported (only writeFormat ascii); "
                                "convert with foamFormatConvert or rerun with writeFormat ascii")
     pos = _skip_comments(data, pos)
-    m = re.compile(rb"(\d+)\s*([({])").match(data, pos)
+    m = _COUNT_RE.match(data, pos)
     if m is None:
         if data.startswith(b"(", pos):  # list without a leading size
             count, opener, start = -1, b"(", pos + 1
+        elif pos >= len(data) or re.match(rb"\d+\s*$", data[pos:]):
+            raise InputError(path, "the list is missing after the header: the file is truncated "
+                                   "(or still being written)")
         else:
-            raise InputError(path, "expected a list 'N (...)' or 'N{...}' after the header")
+            raise InputError(path, "expected a list 'N (...)' or 'N{...}' after the header",
+                             data.count(b"\n", 0, pos) + 1)
     else:
         count, opener, start = int(m.group(1)), m.group(2), m.end()
+        if count > MAX_COUNT:
+            raise InputError(path, f"list size {count} is larger than any OpenFOAM label allows")
     closer = b")" if opener == b"(" else b"}"
+    body_line = data.count(b"\n", 0, start) + 1
+    junk = data[start:].translate(None, _TEXT)
+    if junk:
+        k = data.index(junk[:1], start)
+        raise InputError(path, "binary data where ASCII numbers are expected (writeFormat binary or a "
+                               "corrupted file? only ascii is supported)", data.count(b"\n", 0, k) + 1)
+    if opener == b"(" and data.count(b"(", start) > data.count(b")", start):
+        raise InputError(path, "the list is not closed: the file is truncated (or still being written)")
     end = data.rfind(closer)
-    if end < start - 1:
-        raise InputError(path, f"list is not closed with '{closer.decode()}' (truncated file?)")
+    if end < start - 1 or end < 0:
+        raise InputError(path, f"the list is not closed with '{closer.decode()}': the file is truncated "
+                               "(or still being written)")
     tail = _skip_comments(data, end + 1)
     if tail < len(data):
-        raise InputError(path, "unexpected text after the end of the list")
-    return FoamListFile(path, hdr, count, opener == b"{", data[start:end])
+        raise InputError(path, f"unexpected text after the end of the list: {_show(data[tail:tail + 20])}",
+                         data.count(b"\n", 0, tail) + 1)
+    return FoamListFile(path, hdr, count, opener == b"{", data[start:end], body_line)
 
 
-def _fromstring(tb: bytes, path: Path) -> NDArray[np.float64]:
-    """All numbers of ``tb`` (correctly rounded). A bad token raises (numpy >= 2.3) or stops the
-    conversion early (older numpy; the callers' entry-count checks then report the file)."""
+def _show(tok: bytes) -> str:
+    """A short printable rendering of a token of the file."""
+    t = tok.split(b"\n")[0][:24]
+    if any(c < 32 or c > 126 for c in t):
+        return "binary data"
+    return repr(t.decode("ascii"))
+
+
+def _locate(f: FoamListFile, nonfinite: bool) -> tuple[int, str] | None:
+    """Line (1-based, in the file) and rendering of the first token that is not a number (or, with
+    ``nonfinite``, not a finite number); slow, only used to report an error."""
+    for k, line in enumerate(f.body.split(b"\n")):
+        for tok in line.translate(_STRIP).split():
+            try:
+                v = float(tok)
+            except ValueError:
+                return f.body_line + k, _show(tok)
+            if nonfinite and not np.isfinite(v):
+                return f.body_line + k, _show(tok)
+    return None
+
+
+def _bad_token(f: FoamListFile) -> InputError:
+    loc = _locate(f, False)
+    if loc is None:
+        return InputError(f.path, "malformed list: a token is not a number")
+    line, tok = loc
+    if tok == "binary data":
+        return InputError(f.path, "binary data where ASCII numbers are expected (writeFormat binary? only "
+                                  "ascii is supported)", line)
+    return InputError(f.path, f"malformed list: {tok} is not a number", line)
+
+
+def _nonfinite(f: FoamListFile) -> InputError:
+    loc = _locate(f, True)
+    if loc is None:
+        return InputError(f.path, "a value is not finite (nan or inf)")
+    return InputError(f.path, f"value {loc[1]} is not finite (nan or inf)", loc[0])
+
+
+def _fromstring(tb: bytes, f: FoamListFile) -> NDArray[np.float64]:
+    """All numbers of ``tb`` (correctly rounded); a bad token raises :class:`InputError` naming the line."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
             return np.fromstring(tb, sep=" ")
         except ValueError:
-            raise InputError(path, "malformed list: a token is not a number") from None
+            raise _bad_token(f) from None
 
 
-def _numbers(body: bytes, table: bytes, path: Path) -> NDArray[np.float64]:
-    tb = body.translate(table)
+def _numbers(f: FoamListFile, table: bytes) -> NDArray[np.float64]:
+    tb = f.body.translate(table)
     if not tb.strip():
         return np.zeros(0)
-    return _fromstring(tb, path)
+    return _fromstring(tb, f)
 
 
 def parse_list_body(f: FoamListFile, width: int) -> NDArray[np.float64]:
@@ -154,7 +219,9 @@ def parse_list_body(f: FoamListFile, width: int) -> NDArray[np.float64]:
     ``width`` is 1 for scalar/label fields, 3 for vectors, 4 for ``positions`` lines
     ``(x y z) celli`` and 7 for ``coordinates`` lines ``(b0 b1 b2 b3) celli tetFacei tetPti``.
     """
-    arr = _numbers(f.body, _STRIP, f.path)
+    arr = _numbers(f, _STRIP)
+    if not np.all(np.isfinite(arr)):
+        raise _nonfinite(f)
     if f.uniform:
         if arr.size != width:
             raise InputError(f.path, f"uniform list value has {arr.size} numbers, expected {width}")
@@ -164,6 +231,18 @@ def parse_list_body(f: FoamListFile, width: int) -> NDArray[np.float64]:
         raise InputError(f.path, f"list announces {n} entries but holds {arr.size} numbers "
                                  f"(expected {n * width}: {width} per entry)")
     return arr.reshape(n, width)
+
+
+def as_labels(a: NDArray[np.float64], path: Path, what: str = "label", minimum: int = 0) -> NDArray[np.int64]:
+    """``a`` as int64 labels; raise :class:`InputError` (naming ``path`` and the entry) if an entry is not
+    an integer in ``[minimum, 2^31)``."""
+    flat = a.reshape(-1)
+    ok = (flat == np.floor(flat)) & (flat >= minimum) & (flat <= MAX_COUNT)
+    if not np.all(ok):
+        k = int(np.argmin(ok))
+        row = k // (a.shape[1] if a.ndim == 2 else 1)
+        raise InputError(path, f"entry {row}: {what} {float(flat[k])!r} is not an integer >= {minimum}")
+    return flat.astype(np.int64).reshape(a.shape)
 
 
 def read_list(path: Path, width: int) -> NDArray[np.float64]:
@@ -187,11 +266,14 @@ def _walk(tok: NDArray[np.float64], n: int, width: int) -> tuple[NDArray[np.int6
         if pos >= ntok:
             return counts, np.zeros((0, width)), e + 1
         kf = tok[pos]
-        if not (kf >= 0.0) or kf != np.floor(kf):
+        if not (kf >= 0.0) or kf != np.floor(kf) or kf > 2147483647.0:
             return counts, np.zeros((0, width)), e + 1
         k = np.int64(kf)
         counts[e] = k
-        if pos + 1 < ntok and np.isnan(tok[pos + 1]):
+        uniform = pos + 1 < ntok and np.isnan(tok[pos + 1])
+        if not uniform and k * width > ntok - pos - 1:
+            return counts, np.zeros((0, width)), e + 1
+        if uniform:
             unif[e] = True
             starts[e] = pos + 2
             pos += 2 + width
@@ -224,7 +306,10 @@ def parse_field_field_body(f: FoamListFile, width: int) -> tuple[NDArray[np.int6
     """Counts (N,) and flattened values (sum counts, width) of a ``labelFieldField`` /
     ``vectorFieldField`` list (``width`` 1 or 3)."""
     tb = f.body.replace(b"{", b" nan ").translate(_STRIP_FF)
-    tok = _fromstring(tb, f.path) if tb.strip() else np.zeros(0)
+    tok = _fromstring(tb, f) if tb.strip() else np.zeros(0)
+    # 'nan' marks a uniform sub-list 'k{v}'; any other nan or inf is bad data
+    if np.isinf(tok).any() or int(np.isnan(tok).sum()) != f.body.count(b"{"):
+        raise _nonfinite(f)
     if f.uniform:  # N{k(...)}: one sub-list repeated
         counts1, vals1, err = _walk(tok, 1, width)
         if err:

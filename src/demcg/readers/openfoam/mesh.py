@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
-from .lists import read_field_field, read_list
+from .lists import as_labels, read_field_field, read_list
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -46,13 +46,20 @@ def read_boundary(path: Path) -> list[Patch]:
     try:
         entries: Any = FoamFile(path)[None]
     except Exception as exc:  # foamlib raises various parse errors
-        raise InputError(path, f"cannot parse the boundary list: {exc}") from None
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(path, f"cannot parse the boundary list: {first}") from None
     out: list[Patch] = []
-    for name, d in entries:
-        dd = dict(d)
-        out.append(Patch(str(name), str(dd.get("type", "patch")), int(dd.get("startFace", 0)),
-                         int(dd.get("nFaces", 0)),
-                         str(dd["neighbourPatch"]) if "neighbourPatch" in dd else None, dd))
+    try:
+        for name, d in entries:
+            dd = dict(d)
+            start, size = int(dd.get("startFace", 0)), int(dd.get("nFaces", 0))
+            if start < 0 or size < 0:
+                raise ValueError
+            out.append(Patch(str(name), str(dd.get("type", "patch")), start, size,
+                             str(dd["neighbourPatch"]) if "neighbourPatch" in dd else None, dd))
+    except (TypeError, ValueError):
+        raise InputError(path, "malformed boundary list (each patch needs a type, nFaces >= 0 and "
+                               "startFace >= 0)") from None
     return out
 
 
@@ -74,8 +81,17 @@ class PolyMesh:
 
     @cached_property
     def _faces(self) -> tuple[IntArray, IntArray]:
-        counts, vals = read_field_field(self.dir / "faces", 1)
-        return counts, vals[:, 0].astype(np.int64)
+        f = self.dir / "faces"
+        counts, vals = read_field_field(f, 1)
+        fp = as_labels(vals[:, 0], f, "point label")
+        npts = self.points.shape[0]
+        if fp.size and fp.max() >= npts:
+            k = int(np.argmax(fp >= npts))
+            face = int(np.searchsorted(np.cumsum(counts), k, side="right"))
+            raise InputError(f, f"face {face} names point {fp[k]}, but the mesh has {npts} points")
+        if counts.size and counts.min() < 3:
+            raise InputError(f, f"face {int(np.argmin(counts))} has {int(counts.min())} points (at least 3 needed)")
+        return counts, fp
 
     @property
     def face_sizes(self) -> IntArray:
@@ -91,11 +107,19 @@ class PolyMesh:
 
     @cached_property
     def owner(self) -> IntArray:
-        return read_list(self.dir / "owner", 1)[:, 0].astype(np.int64)
+        f = self.dir / "owner"
+        own = as_labels(read_list(f, 1)[:, 0], f, "cell label")
+        if own.size != self.n_faces:
+            raise InputError(f, f"has {own.size} entries but the mesh has {self.n_faces} faces")
+        return own
 
     @cached_property
     def neighbour(self) -> IntArray:
-        return read_list(self.dir / "neighbour", 1)[:, 0].astype(np.int64)
+        f = self.dir / "neighbour"
+        nei = as_labels(read_list(f, 1)[:, 0], f, "cell label")
+        if nei.size > self.n_faces:
+            raise InputError(f, f"has {nei.size} entries but the mesh has only {self.n_faces} faces")
+        return nei
 
     @property
     def n_faces(self) -> int:
@@ -243,7 +267,8 @@ class PolyMesh:
         """
         p = self.points
         sizes, off, fp = self.face_sizes, self.face_offsets, self.face_points
-        if celli.size and (celli.max() >= self.n_cells or facei.max() >= self.n_faces or celli.min() < 0):
+        if celli.size and (celli.max() >= self.n_cells or facei.max() >= self.n_faces or celli.min() < 0
+                           or facei.min() < 0 or tetpti.min() < 0):
             raise InputError(self.dir, "the coordinates file names cells or faces this mesh does not have")
         base = self.tet_base_points[facei]
         base = np.where(base < 0, 0, base)
