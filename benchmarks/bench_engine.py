@@ -130,11 +130,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-reference", action="store_true")
     ap.add_argument("--reference-size", type=int, default=100_000)
     ap.add_argument("--meshes", default="all", help="all, or a comma list of 3d,2d,1d")
-    ap.add_argument("--kernels", default="all", help="all, or gauss (Gaussian point/cell and Heaviside only)")
+    ap.add_argument("--kernels", default="all",
+                    help="all, gauss (Gaussian point/cell and Heaviside only) or gauss-point (Gaussian point only)")
     args = ap.parse_args(argv)
     sizes = args.sizes or ([10_000, 100_000] + ([1_000_000] if args.full else []))
     w = 1.0
     kernels: list[Kernel] = [Gaussian(w), Gaussian(w, mode="cell"), Heaviside()]
+    if args.kernels == "gauss-point":
+        kernels = [Gaussian(w)]
     if args.kernels == "all":
         kernels += [Lucy(3.0), Lucy(3.0, mode="cell")]
     # warm-up (compilation, cached on disk afterwards)

@@ -205,7 +205,7 @@ class UniformGrid(MeshBase):
         for k in range(3):
             if snap.periodic[k] and not avg[k] and 2.0 * c > snap.period[k]:
                 raise ParameterError(f"kernel support {c:g} m is wider than half the periodic length along "
-                                     f"{AXES[k]} ({snap.period[k]:g} m)")
+                                     f"{AXES[k]} ({snap.period[k] / 2:g} m of {snap.period[k]:g} m)")
         x = snap.particles.position
         if x.shape[0]:
             inside = np.ones(x.shape[0], bool)
@@ -223,7 +223,7 @@ class UniformGrid(MeshBase):
         return avg[0], avg[1], avg[2]
 
     def deposit(self, snapshot: Snapshot, kernel: Any, contacts: str = "line",
-                exclude_fixed: bool = False) -> Sums:
+                exclude_fixed: bool = False, mercury_visit: bool = False) -> Sums:
         """Kernel-weighted sums of ``snapshot`` on the cell centres (see :mod:`demcg.engine.sums`).
 
         Parameters
@@ -237,6 +237,11 @@ class UniformGrid(MeshBase):
         exclude_fixed:
             leave fixed particles out and treat their contacts as boundary contacts (see
             :func:`demcg.engine.items.prepare_items`).
+        mercury_visit:
+            evaluate each contact's line integral only at the cell centres within the kernel cutoff of
+            the bounding box of its end points, per axis, as MercuryCG does (point-mode kernels only).
+            This only changes ``Gaussian(..., mercury_compatible=True)`` on grids with 2 or 3 resolved
+            axes, whose weight reaches ``sqrt(2)`` cutoffs; see :mod:`demcg.compat`.
         """
         avg = self._check(snapshot, kernel)
         mode = effective_contact_mode(kernel, contacts)
@@ -260,7 +265,10 @@ class UniformGrid(MeshBase):
             pmethod = smethod = eng.M_CELL
         else:
             pmethod = eng.M_POINT_GAUSS if kind == kf.KIND_GAUSS else eng.M_POINT_RADIAL
-            smethod = eng.M_POINT_RADIAL
+            smethod = eng.M_POINT_MERCURY if mercury_visit else eng.M_POINT_RADIAL
+        if mercury_visit and smethod != eng.M_POINT_MERCURY:
+            raise ParameterError("mercury_visit=True needs a point-mode kernel (MercuryCG has no cell binning "
+                                 "or cell mode)")
         cands = [k for k in range(3) if res[k]]
         sa = max(cands, key=lambda k: self.shape3[k]) if cands else 0
         acc = np.zeros((*self.shape3, N_CHANNELS))

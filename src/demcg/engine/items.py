@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from ..errors import ParameterError
@@ -55,8 +56,43 @@ class Items:
     segments: list[tuple[FloatArray, FloatArray, FloatArray, int]]
 
 
+@njit(cache=True)
+def _outer_nb(f: FloatArray, b: FloatArray, scale: float) -> FloatArray:
+    m = f.shape[0]
+    out = np.empty((m, 9))
+    for r in range(m):
+        for a in range(3):
+            fa = scale * f[r, a]
+            for c in range(3):
+                out[r, 3 * a + c] = fa * b[r, c]
+    return out
+
+
 def _outer(f: FloatArray, b: FloatArray, scale: float = -1.0) -> FloatArray:
-    return np.ascontiguousarray((scale * f[:, :, None] * b[:, None, :]).reshape(-1, 9))
+    """Rows ``scale * f (x) b`` flattened (M, 9), C order."""
+    return _outer_nb(np.ascontiguousarray(f, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64),
+                     float(scale))
+
+
+@njit(cache=True)
+def _contact_counts(ci: NDArray[np.int64], cj: NDArray[np.int64], nrm: FloatArray,
+                    n: int) -> tuple[FloatArray, FloatArray]:
+    """Per-particle contact number and fabric sum n (x) n (the sums over i and over j added last)."""
+    zi = np.zeros(n)
+    zj = np.zeros(n)
+    fi = np.zeros((n, 9))
+    fj = np.zeros((n, 9))
+    for r in range(ci.shape[0]):
+        a_ = ci[r]
+        b_ = cj[r]
+        zi[a_] += 1.0
+        zj[b_] += 1.0
+        for a in range(3):
+            for c in range(3):
+                nn = nrm[r, a] * nrm[r, c]
+                fi[a_, 3 * a + c] += nn
+                fj[b_, 3 * a + c] += nn
+    return zi + zj, fi + fj
 
 
 def wrap_positions(x: FloatArray, snap: Snapshot) -> FloatArray:
@@ -102,13 +138,8 @@ def prepare_items(snap: Snapshot, contacts: str = "line", exclude_fixed: bool = 
 
     # per-particle contact number and fabric from the pair contacts
     n = p.n
-    z = (np.bincount(c.i, minlength=n) + np.bincount(c.j, minlength=n)).astype(np.float64)
-    nrm = c.normal
-    fab = np.empty((n, 9))
-    for a in range(3):
-        for b in range(3):
-            nn = nrm[:, a] * nrm[:, b]
-            fab[:, 3 * a + b] = np.bincount(c.i, nn, minlength=n) + np.bincount(c.j, nn, minlength=n)
+    z, fab = _contact_counts(np.ascontiguousarray(c.i, dtype=np.int64), np.ascontiguousarray(c.j, dtype=np.int64),
+                             np.ascontiguousarray(c.normal, dtype=np.float64), n)
 
     keep = ~p.fixed if exclude_fixed else np.ones(n, bool)
     mv = p.mass[:, None] * p.velocity

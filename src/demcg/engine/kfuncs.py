@@ -330,3 +330,50 @@ def line_weight_cell(p: np.ndarray, dx: float, dy: float, dz: float, ex: float, 
             s = s0 + h * xs[q]
             tot += h * ws[q] * product_weight(p, dx - s * ex, dy - s * ey, dz - s * ez, rx, ry, rz)
     return tot
+
+
+# Tabulated erf for the hot loops: Taylor polynomials of degree 6 about the nodes m / 64 (truncation
+# error < 1e-16), evaluated with Estrin's scheme (short dependency chain). Measured max |error|
+# 2.2e-16 on [-3, 3] (libm: 1.1e-16) at a third of libm's cost for arguments above 1.
+ERF_DEG = 6
+ERF_INV_DX = 64.0
+ERF_XMAX = 6.0  # rows beyond are not needed: erf(6) = 1 - 2e-17
+
+
+@njit(cache=True)
+def erf_table(xmax: float) -> np.ndarray:
+    """Taylor coefficients of erf about x_m = m / 64, m = 0 .. ceil(min(xmax, 6) * 64) + 1 (rows)."""
+    n = int(math.ceil(min(xmax, ERF_XMAX) * ERF_INV_DX)) + 2
+    tab = np.zeros((n, 8))
+    h = np.zeros(ERF_DEG + 1)
+    for m in range(n):
+        x0 = m / ERF_INV_DX
+        # d^k/dx^k erf(x) = 2/sqrt(pi) (-1)^(k-1) H_{k-1}(x) exp(-x^2), Hermite H by recurrence
+        h[0] = 1.0
+        h[1] = 2.0 * x0
+        for k in range(2, ERF_DEG + 1):
+            h[k] = 2.0 * x0 * h[k - 1] - 2.0 * (k - 1) * h[k - 2]
+        tab[m, 0] = math.erf(x0)
+        g = 2.0 / math.sqrt(math.pi) * math.exp(-x0 * x0)
+        fact = 1.0
+        sgn = 1.0
+        for k in range(1, ERF_DEG + 1):
+            fact *= k
+            tab[m, k] = sgn * g * h[k - 1] / fact
+            sgn = -sgn
+    return tab
+
+
+@njit(cache=True, inline="always")
+def erf_fast(x: float, tab: np.ndarray) -> float:
+    """erf(x) from :func:`erf_table` (|error| < 3e-16); libm's erf beyond the table."""
+    ax = abs(x)
+    m = int(ax * ERF_INV_DX + 0.5)
+    if m >= tab.shape[0]:
+        r = math.erf(ax)
+    else:
+        t = ax - m * (1.0 / ERF_INV_DX)
+        t2 = t * t
+        c = tab[m]
+        r = (c[0] + c[1] * t) + t2 * ((c[2] + c[3] * t) + t2 * ((c[4] + c[5] * t) + t2 * c[6]))
+    return r if x >= 0.0 else -r

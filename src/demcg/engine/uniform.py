@@ -7,9 +7,12 @@ support, found by index arithmetic (cost O(items x cells in the support), memory
 Periodic directions are handled by explicit images: every item is expanded into the images (shifts
 -L, 0, +L along each periodic resolved axis) whose footprint meets the grid.
 
-Parallelism without races: the item images are sorted into slabs of ``Ws`` cells along the grid axis
-with the most cells, ``Ws`` larger than any footprint; all even slabs are processed in parallel
-(``prange``), then all odd slabs: two slabs of the same colour never write the same cell, so a single
+Parallelism without races: the item images are sorted into blocks of ``Ws`` cells along the grid axis
+with the most cells and ``W2`` cells along the next one, both larger than any footprint; the blocks are
+coloured by the parities of their two indices and the four colours are processed one after the other,
+all blocks of a colour in parallel (``prange`` over one list of blocks per thread, the lists balanced
+by item count):
+two blocks of the same colour never write the same cell, so a single
 accumulation array suffices (no per-thread copies of the grid).
 
 Accumulator layout: ``acc[ix, iy, iz, channel]`` (C order over the cells, then the channels).
@@ -20,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
 from . import kfuncs as kf
 
@@ -29,6 +32,7 @@ M_BIN = 0
 M_POINT_GAUSS = 1
 M_POINT_RADIAL = 2
 M_CELL = 3
+M_POINT_MERCURY = 4  # segments: point mode, visiting only MercuryCG's cells (_mercury_axis_range)
 
 
 @njit(cache=True)
@@ -44,12 +48,67 @@ def _axis_range(lo_coord: float, hi_coord: float, reach: float, glo: float, gh: 
 
 
 @njit(cache=True)
+def _second_axis(gn: np.ndarray, res: np.ndarray, slab_axis: int, span: float, gh: np.ndarray) -> tuple[int, int]:
+    """Second blocking axis (resolved, most cells, not ``slab_axis``; -1 if none) and its block width.
+
+    ``span`` [m] bounds the extent of any item's footprint; blocks are wider than that, so two blocks
+    whose indices differ by 2 or more along either axis never write the same cell.
+    """
+    ax2 = -1
+    for k in range(3):
+        if k != slab_axis and res[k] and gn[k] > 1 and (ax2 < 0 or gn[k] > gn[ax2]):
+            ax2 = k
+    if ax2 < 0:
+        return -1, 1
+    return ax2, int(math.ceil(span / gh[ax2])) + 2
+
+
+@njit(cache=True)
+def _bins(start: np.ndarray, nb1: int, nb2: int, color: int, nbins: int) -> tuple[np.ndarray, np.ndarray]:
+    """The blocks of one colour split into ``nbins`` lists of about equal item counts (greedy, largest first).
+
+    Returns ``ptr`` (nbins + 1,) and ``blocks``: bin b holds ``blocks[ptr[b]:ptr[b + 1]]``.
+    """
+    n1 = (nb1 - color // 2 + 1) // 2
+    n2 = (nb2 - color % 2 + 1) // 2
+    nbl = n1 * n2
+    ids = np.empty(nbl, np.int64)
+    cnt = np.empty(nbl, np.int64)
+    for t in range(nbl):
+        s = (2 * (t // n2) + color // 2) * nb2 + 2 * (t % n2) + color % 2
+        ids[t] = s
+        cnt[t] = start[s + 1] - start[s]
+    order = np.argsort(-cnt)
+    load = np.zeros(nbins, np.int64)
+    owner = np.empty(nbl, np.int64)
+    for q in range(nbl):
+        t = order[q]
+        b = int(np.argmin(load))
+        owner[t] = b
+        load[b] += cnt[t] + 1
+    ptr = np.zeros(nbins + 1, np.int64)
+    for t in range(nbl):
+        ptr[owner[t] + 1] += 1
+    for b in range(nbins):
+        ptr[b + 1] += ptr[b]
+    fill = ptr[:-1].copy()
+    blocks = np.empty(nbl, np.int64)
+    for t in range(nbl):
+        blocks[fill[owner[t]]] = ids[t]
+        fill[owner[t]] += 1
+    return ptr, blocks
+
+
+@njit(cache=True)
 def expand_images(cmin: np.ndarray, cmax: np.ndarray, reach: float, glo: np.ndarray, gh: np.ndarray,
                   gn: np.ndarray, res: np.ndarray, per: np.ndarray, period: np.ndarray,
-                  slab_axis: int, slab_w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Images of items (bounding boxes cmin..cmax) that meet the grid, and their slab numbers.
+                  slab_axis: int, slab_w: int, ax2: int = -1,
+                  w2: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Images of items (bounding boxes cmin..cmax) that meet the grid, and their block numbers.
 
-    Returns ``item`` (K,), ``shift`` (K, 3) [m] and the sort key ``slab * n_cells + reference cell`` (K,).
+    Blocks are ``slab_w`` cells wide along ``slab_axis`` and ``w2`` cells along ``ax2`` (-1: none).
+    Returns ``item`` (K,), ``shift`` (K, 3) [m] and the sort key ``block * n_cells + reference cell`` (K,)
+    with ``block = slab * nb2 + block2``, ``nb2 = gn[ax2] // w2 + 1``.
     """
     m = cmin.shape[0]
     nsh = np.ones(3, np.int64)
@@ -102,11 +161,38 @@ def expand_images(cmin: np.ndarray, cmax: np.ndarray, reach: float, glo: np.ndar
                                     jk = int(math.floor((cmin[i, k] + sh[k] - glo[k]) / gh[k]))
                                     jk = min(max(jk, 0), gn[k] - 1)
                                 flat = flat * gn[k] + jk
-                            slab[cnt] = (j0 // slab_w) * (gn[0] * gn[1] * gn[2]) + flat
+                            blk = j0 // slab_w
+                            if ax2 >= 0:
+                                j2 = int(math.floor((cmin[i, ax2] + sh[ax2] - reach - glo[ax2]) / gh[ax2]))
+                                j2 = min(max(j2, 0), gn[ax2] - 1)
+                                blk = blk * (gn[ax2] // w2 + 1) + j2 // w2
+                            slab[cnt] = blk * (gn[0] * gn[1] * gn[2]) + flat
                         cnt += 1
         if rep == 0:
             total = cnt
     return item, shift, slab
+
+
+@njit(cache=True)
+def _mercury_axis_range(lo_coord: float, hi_coord: float, c: float, glo: float, gh: float,
+                        n: int) -> tuple[int, int]:
+    """Cells [i0, i1] MercuryCG visits for a contact spanning [lo_coord, hi_coord] along one axis.
+
+    MercuryCG (CG::evaluateContact) evaluates a contact only at the cells whose centre lies within the
+    cutoff ``c`` of the bounding box of its end points (in cell-index units: ``i > lo - c`` and
+    ``i <= hi + c`` with ``lo``, ``hi`` the end points' fractional centre indices). Its Gauss stress
+    weight reaches ``c sqrt(2)`` from the segment ends, so this clips it (``M_POINT_MERCURY``, used by
+    ``UniformGrid.deposit(..., mercury_visit=True)``).
+    """
+    if n == 1:
+        return 0, 0
+    inv = 1.0 / gh
+    lo_i = (lo_coord - glo) * inv - 0.5
+    hi_i = (hi_coord - glo) * inv - 0.5
+    ck = c * inv
+    i0 = int(math.floor(max(0.0, lo_i - ck + 1.0)))
+    i1 = min(n, int(math.floor(hi_i + ck + 1.0))) - 1
+    return i0, i1
 
 
 # ----------------------------------------------------------------------------------------- points
@@ -119,12 +205,14 @@ def _add(cell: np.ndarray, v: np.ndarray, ch0: int, kv: int, wgt: float) -> None
 @njit(cache=True, fastmath=True)
 def _point_item(y0: float, y1: float, y2: float, row: int, vals: np.ndarray, ch0: int, acc: np.ndarray,
                 glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, res: np.ndarray, p: np.ndarray, D: int,
-                inv_vavg: float, method: int, buf: np.ndarray, ibuf: np.ndarray) -> None:
+                inv_vavg: float, method: int, buf: np.ndarray, ibuf: np.ndarray, accf: np.ndarray,
+                v: np.ndarray) -> None:
+    """Deposit one point item (``v`` = its values, copied from ``vals[row]``; ``accf`` = flat ``acc``)."""
     y = (y0, y1, y2)
     c = p[2]
     kv = vals.shape[1]
     if method == M_BIN:
-        idx = np.empty(3, np.int64)
+        idx = ibuf[:, 0]
         for k in range(3):
             if res[k]:
                 t = (y[k] - glo[k]) / gh[k]
@@ -169,82 +257,129 @@ def _point_item(y0: float, y1: float, y2: float, row: int, vals: np.ndarray, ch0
     c2 = c * c
     A = p[6 + D] * inv_vavg
     kind = int(p[0])
+    # flat unsigned indices: no negative-index wrap-around code in the accumulation (about 1.4x faster)
+    nch = np.uint64(acc.shape[3])
+    sj = np.uint64(gn[2]) * nch
+    si = np.uint64(gn[1]) * sj
+    uch0 = np.uint64(ch0)
+    ukv = np.uint64(kv)
+    ax0 = ibuf[0, 0]
+    ax1 = ibuf[1, 0]
+    ax2 = ibuf[2, 0]
+    ux = buf[0, 0]
+    uy = buf[1, 0]
+    uz = buf[2, 0]
+    gx = buf[0, 1]
+    gy = buf[1, 1]
+    gz = buf[2, 1]
     for i in range(ibuf[0, 0], ibuf[0, 1] + 1):
-        a = i - ibuf[0, 0]
+        a = i - ax0
         for j in range(ibuf[1, 0], ibuf[1, 1] + 1):
-            b = j - ibuf[1, 0]
+            b = j - ax1
+            rxy = 0.0
             if method == M_CELL:
-                fxy = buf[0, 1, a] * buf[1, 1, b] * inv_vavg
+                fxy = gx[a] * gy[b] * inv_vavg
                 if fxy == 0.0:
                     continue
             else:
-                rxy = buf[0, 0, a] + buf[1, 0, b]
+                rxy = ux[a] + uy[b]
                 if rxy >= c2:
                     continue
-                fxy = buf[0, 1, a] * buf[1, 1, b]
+                fxy = gx[a] * gy[b]
             k0 = ibuf[2, 0]
             k1 = ibuf[2, 1]
             if method != M_CELL and res[2]:
                 rz = math.sqrt(c2 - rxy)
                 k0 = max(k0, int(math.floor((y[2] - rz - glo[2]) / gh[2] - 0.5)))
                 k1 = min(k1, int(math.floor((y[2] + rz - glo[2]) / gh[2] - 0.5)) + 1)
-            for kk in range(k0, k1 + 1):
-                cidx = kk - ibuf[2, 0]
-                if method == M_CELL:
-                    wgt = fxy * buf[2, 1, cidx]
-                    if wgt == 0.0:
-                        continue
-                else:
-                    r2 = rxy + buf[2, 0, cidx]
-                    if r2 >= c2:
-                        continue
-                    if method == M_POINT_GAUSS:
-                        wgt = A * fxy * buf[2, 1, cidx]
-                    else:
+            if k1 < k0:
+                continue
+            base = np.uint64(i) * si + np.uint64(j) * sj + np.uint64(k0) * nch + uch0
+            if method == M_CELL:
+                for kk in range(k0, k1 + 1):
+                    wgt = fxy * gz[kk - ax2]
+                    if wgt != 0.0:
+                        for q in range(ukv):
+                            accf[base + q] += wgt * v[q]
+                    base += nch
+            elif method == M_POINT_GAUSS:
+                fa = A * fxy
+                for kk in range(k0, k1 + 1):
+                    cidx = kk - ax2
+                    if rxy + uz[cidx] < c2:
+                        wgt = fa * gz[cidx]
+                        for q in range(ukv):
+                            accf[base + q] += wgt * v[q]
+                    base += nch
+            else:
+                for kk in range(k0, k1 + 1):
+                    r2 = rxy + uz[kk - ax2]
+                    if r2 < c2:
                         wgt = A * kf.profile(kind, math.sqrt(r2), c, w)
-                _add(acc[i, j, kk], vals[row], ch0, kv, wgt)
+                        for q in range(ukv):
+                            accf[base + q] += wgt * v[q]
+                    base += nch
 
 
-@njit(cache=True, parallel=True)
 def deposit_points(pos: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray, glo: np.ndarray,
                    gh: np.ndarray, gn: np.ndarray, res: np.ndarray, per: np.ndarray, period: np.ndarray,
                    p: np.ndarray, D: int, inv_vavg: float, method: int, slab_axis: int, slab_w: int) -> None:
     """Add ``vals[m, :] * G(x_cell - pos[m])`` to ``acc[..., ch0:ch0+K]`` for every point m."""
+    _deposit_points(pos, vals, ch0, acc, glo, gh, gn, res, per, period, p, D, inv_vavg, method, slab_axis, slab_w,
+                    get_num_threads())
+
+
+@njit(cache=True, parallel=True)
+def _deposit_points(pos: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray, glo: np.ndarray,
+                    gh: np.ndarray, gn: np.ndarray, res: np.ndarray, per: np.ndarray, period: np.ndarray,
+                    p: np.ndarray, D: int, inv_vavg: float, method: int, slab_axis: int, slab_w: int,
+                    nbins: int) -> None:
     c = p[2]
-    item, shift, slab = expand_images(pos, pos, c, glo, gh, gn, res, per, period, slab_axis, slab_w)
+    ax2, w2 = _second_axis(gn, res, slab_axis, 2.0 * c, gh)
+    item, shift, slab = expand_images(pos, pos, c, glo, gh, gn, res, per, period, slab_axis, slab_w, ax2, w2)
     order = np.argsort(slab)
-    nsl = gn[slab_axis] // slab_w + 1
+    nb1 = gn[slab_axis] // slab_w + 1
+    nb2 = gn[ax2] // w2 + 1 if ax2 >= 0 else 1
     ncell = gn[0] * gn[1] * gn[2]
-    start = np.searchsorted(slab[order], np.arange(nsl + 1) * ncell)
+    start = np.searchsorted(slab[order], np.arange(nb1 * nb2 + 1) * ncell)
     maxc = 1
     for k in range(3):
         maxc = max(maxc, int(math.ceil(2.0 * c / gh[k])) + 3)
-    for color in range(2):
-        nc = (nsl - color + 1) // 2
-        for t in prange(nc):
-            s = 2 * t + color
+    accf = acc.reshape(-1)
+    for color in range(4):
+        ptr, blocks = _bins(start, nb1, nb2, color, nbins)
+        for bn in prange(nbins):
             buf = np.zeros((3, 2, maxc))
             ibuf = np.zeros((3, 2), np.int64)
-            for q in range(start[s], start[s + 1]):
-                r = order[q]
-                m = item[r]
-                _point_item(pos[m, 0] + shift[r, 0], pos[m, 1] + shift[r, 1], pos[m, 2] + shift[r, 2], m, vals,
-                            ch0, acc, glo, gh, gn, res, p, D, inv_vavg, method, buf, ibuf)
+            v = np.empty(vals.shape[1])
+            for bq in range(ptr[bn], ptr[bn + 1]):
+                s = blocks[bq]
+                for q in range(start[s], start[s + 1]):
+                    r = order[q]
+                    m = item[r]
+                    for k in range(vals.shape[1]):
+                        v[k] = vals[m, k]
+                    _point_item(pos[m, 0] + shift[r, 0], pos[m, 1] + shift[r, 1], pos[m, 2] + shift[r, 2], m,
+                                vals, ch0, acc, glo, gh, gn, res, p, D, inv_vavg, method, buf, ibuf, accf, v)
 
 
 # --------------------------------------------------------------------------------------- segments
 @njit(cache=True, fastmath=True)
 def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0: int, acc: np.ndarray,
                   glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, res: np.ndarray, p: np.ndarray, D: int,
-                  inv_vavg: float, method: int, buf: np.ndarray, ibuf: np.ndarray) -> None:
-    """Deposit one segment a -> a + e (a, e 3-vectors, e zero along averaged axes)."""
-    c = p[2] * math.sqrt(2.0) if p[4] != 0.0 else p[2]  # MercuryCG's Gauss formula reaches c sqrt(2)
+                  inv_vavg: float, method: int, buf: np.ndarray, ibuf: np.ndarray, fbuf: np.ndarray) -> None:
+    """Deposit one segment a -> a + e (a, e 3-vectors, e zero along averaged axes; fbuf: (32,) scratch)."""
+    # MercuryCG's Gauss formula reaches c sqrt(2); M_POINT_MERCURY visits only MercuryCG's cells
+    c = p[2] if method == M_POINT_MERCURY else (p[2] * math.sqrt(2.0) if p[4] != 0.0 else p[2])
     kv = vals.shape[1]
     for k in range(3):
         if res[k]:
             lo_ = min(a[k], a[k] + e[k])
             hi_ = max(a[k], a[k] + e[k])
-            i0, i1 = _axis_range(lo_, hi_, c, glo[k], gh[k], gn[k])
+            if method == M_POINT_MERCURY:
+                i0, i1 = _mercury_axis_range(lo_, hi_, c, glo[k], gh[k], gn[k])
+            else:
+                i0, i1 = _axis_range(lo_, hi_, c, glo[k], gh[k], gn[k])
             ibuf[k, 0] = i0
             ibuf[k, 1] = i1
         else:
@@ -312,7 +447,14 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
                     f_next = kf.cdf1p(p, glo[k] + (i + 1) * gh[k] - yk)
                     buf[k, q, i - i0] = (f_next - f_prev) / gh[k]
                     f_prev = f_next
-        fxy = np.empty(nq)
+        fxy = fbuf
+        accf = acc.reshape(-1)
+        vrow = vals[row]
+        nch = np.uint64(acc.shape[3])
+        sj = np.uint64(gn[2]) * nch
+        si = np.uint64(gn[1]) * sj
+        uch0 = np.uint64(ch0)
+        ukv = np.uint64(kv)
         for i in range(ibuf[0, 0], ibuf[0, 1] + 1):
             ia = i - ibuf[0, 0]
             for j in range(ibuf[1, 0], ibuf[1, 1] + 1):
@@ -324,14 +466,16 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
                         anyv = True
                 if not anyv:
                     continue
+                base = np.uint64(i) * si + np.uint64(j) * sj + np.uint64(ibuf[2, 0]) * nch + uch0
                 for kk in range(ibuf[2, 0], ibuf[2, 1] + 1):
                     kc = kk - ibuf[2, 0]
                     wgt = 0.0
                     for q in range(nq):
                         wgt += fxy[q] * buf[2, q, kc]
-                    if wgt == 0.0:
-                        continue
-                    _add(acc[i, j, kk], vals[row], ch0, kv, wgt)
+                    if wgt != 0.0:
+                        for q in range(ukv):
+                            accf[base + q] += wgt * vrow[q]
+                    base += nch
         return
     # point mode: exact line integral per cell centre, columns pruned by their distance to the segment
     kind = int(p[0])
@@ -394,12 +538,193 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
                 _add(acc[i, j, kk], vals[row], ch0, kv, wgt)
 
 
-@njit(cache=True, parallel=True)
+# ------------------------------------------------------------ point-mode Gaussian segments (fast path)
+@njit(cache=True, inline="always")
+def _interior(dx: float, dy: float, dz: float, ex: float, ey: float, ez: float, c2: float) -> bool:
+    """Both segment ends (at 0 and e from the start) strictly within the cutoff of the point d."""
+    fx = dx - ex
+    fy = dy - ey
+    fz = dz - ez
+    return dx * dx + dy * dy + dz * dz < c2 and fx * fx + fy * fy + fz * fz < c2
+
+
+@njit(cache=True, fastmath=True)
+def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarray, nch: int, ch0: int,
+                     glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, res: np.ndarray, p: np.ndarray, D: int,
+                     inv_vavg: float, tab: np.ndarray, fxy: np.ndarray, gw: np.ndarray,
+                     etab: np.ndarray, ibuf: np.ndarray) -> None:
+    """Point-mode truncated-Gaussian line integral of one segment a -> a + e (9 values ``v``).
+
+    Along each grid column the cells whose centre lies within the cutoff of both segment ends (the
+    whole segment inside the kernel support; an interval of the column, found in closed form) get a
+    Gauss-Legendre sum over ``nq`` nodes of products of per-axis Gaussian factors (``tab[k, i, q]``,
+    built once per segment; ``nq`` such that the quadrature error is < 2e-15 of the kernel peak for
+    L / w <= 12). The other cells (segment clipped by the cutoff sphere, or L / w > 12) use the exact
+    closed form with one exp and two tabulated erf.
+    """
+    c = p[2]
+    w = p[3]
+    c2 = c * c
+    i0 = ibuf[:, 0]  # views of a per-thread buffer: no allocation per item
+    i1 = ibuf[:, 1]
+    for k in range(3):
+        if res[k]:
+            lo_ = min(a[k], a[k] + e[k])
+            hi_ = max(a[k], a[k] + e[k])
+            j0, j1 = _axis_range(lo_, hi_, c, glo[k], gh[k], gn[k])
+            if j1 < j0:
+                return
+            i0[k] = j0
+            i1[k] = j1
+        else:
+            i0[k] = 0
+            i1[k] = 0
+    ex, ey, ez = e[0], e[1], e[2]
+    L2 = ex * ex + ey * ey + ez * ez
+    L = math.sqrt(L2)
+    nx, ny, nz = ex / L, ey / L, ez / L
+    inv2w2 = 0.5 / (w * w)
+    ws2i = 1.0 / (kf.SQRT2 * w)
+    A = p[6 + D] * inv_vavg
+    pref = A * w * kf.SQRT_PI_2 / L
+    lam = L / w
+    use_q = lam <= 12.0 and D == 3  # the per-segment tables pay off only with long columns of cells
+    nq = 0
+    if use_q:
+        nq = min(32, 7 + int(math.ceil(2.0 * lam)))
+        xs = kf.GL_X[nq - 1]
+        wq = kf.GL_W[nq - 1]
+        for q in range(nq):
+            gw[q] = A * wq[q]
+        for k in range(3):
+            for i in range(i0[k], i1[k] + 1):
+                dk = (glo[k] + (i + 0.5) * gh[k] - a[k]) if res[k] else 0.0
+                for q in range(nq):
+                    u = dk - xs[q] * e[k]
+                    tab[k, i - i0[k], q] = math.exp(-u * u * inv2w2)
+    v0, v1, v2, v3, v4, v5, v6, v7, v8 = v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]
+    exy2 = ex * ex + ey * ey
+    zlo = min(a[2], a[2] + ez)
+    zhi = max(a[2], a[2] + ez)
+    gz0 = glo[2] - a[2]
+    hz = gh[2]
+    aq = hz * hz * (1.0 - nz * nz) if res[2] else 0.0  # q2 = q2_0 + bq m + aq m^2 along a column
+    qq = math.exp(-2.0 * aq * inv2w2)
+    sy = gn[2] * nch
+    sx = gn[1] * sy
+    for i in range(i0[0], i1[0] + 1):
+        dx = (glo[0] + (i + 0.5) * gh[0] - a[0]) if res[0] else 0.0
+        ia = i - i0[0]
+        for j in range(i0[1], i1[1] + 1):
+            dy = (glo[1] + (j + 0.5) * gh[1] - a[1]) if res[1] else 0.0
+            jb = j - i0[1]
+            k0 = i0[2]
+            k1 = i1[2]
+            kA = 0
+            kB = -1
+            if res[2]:
+                if exy2 > 0.0:
+                    t = min(max((dx * ex + dy * ey) / exy2, 0.0), 1.0)
+                else:
+                    t = 0.0
+                qx = dx - t * ex
+                qy = dy - t * ey
+                dxy2 = qx * qx + qy * qy
+                if dxy2 >= c2:
+                    continue
+                rz = math.sqrt(c2 - dxy2)
+                k0 = max(k0, int(math.floor((zlo - rz - glo[2]) / hz - 0.5)))
+                k1 = min(k1, int(math.floor((zhi + rz - glo[2]) / hz - 0.5)) + 1)
+                if use_q:
+                    r0 = c2 - dx * dx - dy * dy
+                    r1 = c2 - (dx - ex) * (dx - ex) - (dy - ey) * (dy - ey)
+                    if r0 > 0.0 and r1 > 0.0:
+                        r0 = math.sqrt(r0)
+                        r1 = math.sqrt(r1)
+                        zA = max(-r0, ez - r1)
+                        zB = min(r0, ez + r1)
+                        if zB > zA:
+                            kA = max(k0, int(math.ceil((zA - gz0) / hz - 0.5)))
+                            kB = min(k1, int(math.floor((zB - gz0) / hz - 0.5)))
+                            # the closed form may be off by one cell in rounding: check the ends
+                            while kA <= kB and not _interior(dx, dy, gz0 + (kA + 0.5) * hz, ex, ey, ez, c2):
+                                kA += 1
+                            while kB >= kA and not _interior(dx, dy, gz0 + (kB + 0.5) * hz, ex, ey, ez, c2):
+                                kB -= 1
+            elif use_q and _interior(dx, dy, 0.0, ex, ey, ez, c2):
+                kA = 0
+                kB = 0
+            if kA <= kB:
+                for q in range(nq):
+                    fxy[q] = gw[q] * tab[0, ia, q] * tab[1, jb, q]
+            rxy = dx * dx + dy * dy
+            txy = dx * nx + dy * ny
+            base = i * sx + j * sy + k0 * nch + ch0
+            # exp(-q2 / 2w^2) along the column by recurrence: q2 is quadratic in the cell index (relative
+            # error ~ m^2 ulp after m cells; restarted every 16 cells)
+            dz0 = (gz0 + (k0 + 0.5) * hz) if res[2] else 0.0
+            dn0 = txy + dz0 * nz
+            bq = 2.0 * hz * (dz0 - dn0 * nz) if res[2] else 0.0
+            eq = math.exp(-(rxy + dz0 * dz0 - dn0 * dn0) * inv2w2)
+            rq = math.exp(-(bq + aq) * inv2w2) if res[2] else 1.0
+            for kk in range(k0, k1 + 1):
+                mrow = kk - k0
+                if mrow > 0 and mrow % 16 == 0:  # restart the recurrence (bounds the error growth)
+                    dzr = gz0 + (kk + 0.5) * hz
+                    dnr = txy + dzr * nz
+                    eq = math.exp(-(rxy + dzr * dzr - dnr * dnr) * inv2w2)
+                    rq = math.exp(-(bq + aq * (2 * mrow + 1)) * inv2w2)
+                ecur = eq
+                eq *= rq
+                rq *= qq
+                if kA <= kk <= kB:
+                    kc = kk - i0[2]
+                    wgt = 0.0
+                    for q in range(nq):
+                        wgt += fxy[q] * tab[2, kc, q]
+                else:
+                    dz = (gz0 + (kk + 0.5) * hz) if res[2] else 0.0
+                    dn = txy + dz * nz
+                    q2 = rxy + dz * dz - dn * dn
+                    if q2 < 0.0:
+                        q2 = 0.0
+                    if q2 >= c2:
+                        base += nch
+                        continue
+                    hh = math.sqrt(c2 - q2)
+                    u_hi = min(L - dn, hh)
+                    u_lo = max(-dn, -hh)
+                    if u_hi <= u_lo:
+                        base += nch
+                        continue
+                    wgt = pref * ecur * (kf.erf_fast(u_hi * ws2i, etab) - kf.erf_fast(u_lo * ws2i, etab))
+                ub = np.uint64(base)  # unsigned: no wrap-around code, the nine updates vectorise better
+                accf[ub] += wgt * v0
+                accf[ub + np.uint64(1)] += wgt * v1
+                accf[ub + np.uint64(2)] += wgt * v2
+                accf[ub + np.uint64(3)] += wgt * v3
+                accf[ub + np.uint64(4)] += wgt * v4
+                accf[ub + np.uint64(5)] += wgt * v5
+                accf[ub + np.uint64(6)] += wgt * v6
+                accf[ub + np.uint64(7)] += wgt * v7
+                accf[ub + np.uint64(8)] += wgt * v8
+                base += nch
+
+
 def deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray,
                      glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, res: np.ndarray, per: np.ndarray,
                      period: np.ndarray, p: np.ndarray, D: int, inv_vavg: float, method: int,
                      slab_axis: int, slab_w: int) -> None:
     """Add ``vals[m, :] * int_0^1 G(x_cell - a_m - s e_m) ds`` to ``acc[..., ch0:ch0+K]``."""
+    _deposit_segments(a0, e0, vals, ch0, acc, glo, gh, gn, res, per, period, p, D, inv_vavg, method, slab_axis,
+                      slab_w, get_num_threads())
+
+
+@njit(cache=True, parallel=True)
+def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray,
+                      glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, res: np.ndarray, per: np.ndarray,
+                      period: np.ndarray, p: np.ndarray, D: int, inv_vavg: float, method: int,
+                      slab_axis: int, slab_w: int, nbins: int) -> None:
     c = p[2] * math.sqrt(2.0) if p[4] != 0.0 else p[2]
     m = a0.shape[0]
     cmin = np.empty((m, 3))
@@ -408,30 +733,50 @@ def deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int,
         for k in range(3):
             cmin[i, k] = min(a0[i, k], a0[i, k] + e0[i, k])
             cmax[i, k] = max(a0[i, k], a0[i, k] + e0[i, k])
-    item, shift, slab = expand_images(cmin, cmax, c, glo, gh, gn, res, per, period, slab_axis, slab_w)
-    order = np.argsort(slab)
-    nsl = gn[slab_axis] // slab_w + 1
-    ncell = gn[0] * gn[1] * gn[2]
-    start = np.searchsorted(slab[order], np.arange(nsl + 1) * ncell)
-    maxc = 1
     maxe = 0.0
     for i in range(m):
         for k in range(3):
             maxe = max(maxe, abs(e0[i, k]))
+    ax2, w2 = _second_axis(gn, res, slab_axis, 2.0 * c + maxe, gh)
+    item, shift, slab = expand_images(cmin, cmax, c, glo, gh, gn, res, per, period, slab_axis, slab_w, ax2, w2)
+    order = np.argsort(slab)
+    nb1 = gn[slab_axis] // slab_w + 1
+    nb2 = gn[ax2] // w2 + 1 if ax2 >= 0 else 1
+    ncell = gn[0] * gn[1] * gn[2]
+    start = np.searchsorted(slab[order], np.arange(nb1 * nb2 + 1) * ncell)
+    maxc = 1
     for k in range(3):
         maxc = max(maxc, int(math.ceil((2.0 * c + maxe) / gh[k])) + 3)
-    for color in range(2):
-        nc = (nsl - color + 1) // 2
-        for t in prange(nc):
-            s = 2 * t + color
+    # fast path: point-mode Gaussian (own formula), 9 values per segment
+    fast_gauss = (method == M_POINT_RADIAL and int(p[0]) == kf.KIND_GAUSS and p[4] == 0.0 and D > 0
+                  and vals.shape[1] == 9)
+    etab = kf.erf_table(p[2] / (kf.SQRT2 * p[3]) + 0.1) if fast_gauss else np.zeros((1, kf.ERF_DEG + 1))
+    nch = acc.shape[3]
+    accf = acc.reshape(-1)
+    for color in range(4):
+        ptr, blocks = _bins(start, nb1, nb2, color, nbins)
+        for bn in prange(nbins):
             buf = np.zeros((3, 32, maxc))
             ibuf = np.zeros((3, 2), np.int64)
             a = np.empty(3)
             e = np.empty(3)
-            for q in range(start[s], start[s + 1]):
-                r = order[q]
-                mm = item[r]
-                for k in range(3):
-                    a[k] = a0[mm, k] + shift[r, k]
-                    e[k] = e0[mm, k]
-                _segment_item(a, e, mm, vals, ch0, acc, glo, gh, gn, res, p, D, inv_vavg, method, buf, ibuf)
+            tab = np.empty((3, maxc, 32))
+            fxy = np.empty(32)
+            gw = np.empty(32)
+            v = np.empty(vals.shape[1])
+            for bq in range(ptr[bn], ptr[bn + 1]):
+                s = blocks[bq]
+                for q in range(start[s], start[s + 1]):
+                    r = order[q]
+                    mm = item[r]
+                    for k in range(3):
+                        a[k] = a0[mm, k] + shift[r, k]
+                        e[k] = e0[mm, k]
+                    if fast_gauss and e[0] * e[0] + e[1] * e[1] + e[2] * e[2] > 1e-24 * p[2] * p[2]:
+                        for k in range(vals.shape[1]):
+                            v[k] = vals[mm, k]
+                        _seg_gauss_point(a, e, v, accf, nch, ch0, glo, gh, gn, res, p, D, inv_vavg, tab, fxy,
+                                         gw, etab, ibuf)
+                    else:
+                        _segment_item(a, e, mm, vals, ch0, acc, glo, gh, gn, res, p, D, inv_vavg, method, buf,
+                                      ibuf, fxy)
