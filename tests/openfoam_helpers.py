@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from shared_data import shared_root as _shared_root
+
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = REPO / "tests" / "fixtures" / "openfoam"
 SILO = FIXTURES / "silo"
@@ -18,10 +20,9 @@ DEMO = REPO / "src" / "demcg" / "data" / "demo_chute"
 
 
 def shared_root() -> Path | None:
-    for cand in (Path("/work/shared"), REPO.parent / "shared"):
-        if (cand / "data" / "openfoam").is_dir():
-            return cand / "data" / "openfoam"
-    return None
+    """``shared/data/openfoam`` where the shared data is present (see shared_data.py), else None."""
+    root = _shared_root()
+    return root / "data" / "openfoam" if root and (root / "data" / "openfoam").is_dir() else None
 
 
 def copy_case(src: Path, dst: Path) -> Path:

@@ -18,18 +18,12 @@ import pytest
 from demcg.errors import InputError
 from demcg.readers import lammps as L
 from demcg.snapshot import Snapshot, minimum_image
+from shared_data import shared_root
 
 FIX = Path(__file__).parent / "fixtures"
 LMP = FIX / "lammps"
 LIG = FIX / "liggghts"
 COMPS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
-
-
-def shared_root() -> Path | None:
-    for cand in (Path("/work/shared"), Path(__file__).resolve().parents[2] / "shared"):
-        if (cand / "data").is_dir():
-            return cand
-    return None
 
 
 def read1(path: Path, **opts: object) -> Snapshot:

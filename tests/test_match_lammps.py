@@ -30,16 +30,10 @@ from demcg.api import coarse_grain
 from demcg.kernels import Heaviside
 from demcg.readers import lammps as L
 from demcg.snapshot import Snapshot
+from shared_data import shared_root
 
 FIX = Path(__file__).parent / "fixtures"
 DZ = 0.005
-
-
-def shared_root() -> Path | None:
-    for cand in (Path("/work/shared"), Path(__file__).resolve().parents[2] / "shared"):
-        if (cand / "data").is_dir():
-            return cand
-    return None
 
 
 SHARED = shared_root()

@@ -23,6 +23,7 @@ import pytest
 from demcg import compat as C
 from demcg.readers import mercury as M
 from demcg.snapshot import Contacts, Particles, Snapshot
+from shared_data import shared_root
 
 FIX = Path(__file__).parent / "fixtures"
 FIRST_STATS = (
@@ -30,13 +31,6 @@ FIRST_STATS = (
     FIX / "match" / "chute.Z.Lucy_c1.5.first.stat",
     FIX / "match" / "chute.Z.Heaviside_c0.5.first.stat",
 )
-
-
-def shared_root() -> Path | None:
-    for cand in (Path("/work/shared"), Path(__file__).resolve().parents[2] / "shared"):
-        if (cand / "data").is_dir():
-            return cand
-    return None
 
 
 SHARED = shared_root()

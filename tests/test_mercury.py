@@ -18,16 +18,10 @@ import pytest
 from demcg.errors import InputError
 from demcg.readers import mercury as M
 from demcg.snapshot import Snapshot, minimum_image
+from shared_data import shared_root
 
 FIX = Path(__file__).parent / "fixtures" / "mercury"
 DATA = FIX / "chute.data.gz"
-
-
-def shared_root() -> Path | None:
-    for cand in (Path("/work/shared"), Path(__file__).resolve().parents[2] / "shared"):
-        if (cand / "data").is_dir():
-            return cand
-    return None
 
 
 def read_all(path: Path, **opts: object) -> list[Snapshot]:
