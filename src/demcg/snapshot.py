@@ -422,6 +422,8 @@ class Snapshot:
 
         if wall_i is not None:
             wi = _i64(wall_i)
+            if wall_force is None or wall_point is None:
+                raise ParameterError("wall contacts need wall_force and wall_point")
             wf = _f64(wall_force, (wi.size, 3))
             wp = _f64(wall_point, (wi.size, 3))
             if wi.size and (wi.min() < 0 or wi.max() >= n):
