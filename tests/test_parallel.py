@@ -44,6 +44,11 @@ def max_rel_diff(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> float:
         if not np.isfinite(x).any():
             continue
         scale = float(np.nanmax(np.abs(x))) or 1.0
+        base = k[:-3] if k.endswith("_se") else None
+        if base in a and np.isfinite(np.asarray(a[base], dtype=np.float64)).any():
+            # a standard error is round-off noise where its field is constant (e.g. d_mean of a monodisperse
+            # bed): measure it against the field it belongs to
+            scale = max(scale, float(np.nanmax(np.abs(np.asarray(a[base], dtype=np.float64)))))
         worst = max(worst, float(np.nanmax(np.abs(x - y))) / scale)
     return worst
 
