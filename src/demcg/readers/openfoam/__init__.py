@@ -34,26 +34,13 @@ def detect(path: Path) -> bool:
         root, tname = found
         if tname is not None:
             return (Path(path) / "lagrangian").is_dir()
-        for parent in [root, *sorted(root.glob("processor*"))[:1]]:
-            for d in parent.iterdir():
-                if d.is_dir() and (d / "lagrangian").is_dir():
-                    try:
-                        float(d.name)
-                    except ValueError:
-                        continue
-                    return True
-        return False
+        return any(_has_time_with_lagrangian(parent) for parent in [root, *sorted(root.glob("processor*"))[:1]])
     except OSError:
         return False
 
 
-def looks_like_case(p: Path) -> bool:
-    """A directory with OpenFOAM's layout (``constant/polyMesh`` or ``<time>/lagrangian``) but no
-    ``system/controlDict``: detected, so that the reader can say the controlDict is missing."""
-    if not p.is_dir() or (p / "system" / "controlDict").is_file():
-        return False
-    if (p / "constant" / "polyMesh").is_dir():
-        return True
+def _has_time_with_lagrangian(p: Path) -> bool:
+    """Whether ``p`` holds a time directory (a number) with a ``lagrangian`` folder."""
     for d in p.iterdir():
         if d.is_dir() and (d / "lagrangian").is_dir():
             try:
@@ -62,6 +49,14 @@ def looks_like_case(p: Path) -> bool:
                 continue
             return True
     return False
+
+
+def looks_like_case(p: Path) -> bool:
+    """A directory with OpenFOAM's layout (``constant/polyMesh`` or ``<time>/lagrangian``) but no
+    ``system/controlDict``: detected, so that the reader can say the controlDict is missing."""
+    if not p.is_dir() or (p / "system" / "controlDict").is_file():
+        return False
+    return (p / "constant" / "polyMesh").is_dir() or _has_time_with_lagrangian(p)
 
 
 def _check_opts(options: dict[str, Any]) -> None:
