@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from numba import njit
@@ -306,75 +306,64 @@ class Gaussian(Kernel):
 
 
 @dataclass(frozen=True)
-class Lucy(Kernel):
+class _RadialPolynomial(Kernel):
+    """A compact radial polynomial ``A_D sum_k coef_k (r/c)^k`` for ``r < c = radius`` (Lucy, Linear)."""
+
+    radius: float
+    mode: str = "point"
+    quadrature_nodes: int | None = None
+
+    _label: ClassVar[str] = ""
+    _kind: ClassVar[int] = -1
+    #: coefficients of the polynomial in x = r/c (for the variance)
+    _coef: ClassVar[tuple[float, ...]] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radius", _positive(f"{self._label} radius", self.radius))
+        _mode(self.mode)
+        _nodes(self.quadrature_nodes)
+
+    @property
+    def support(self) -> float:
+        return self.radius
+
+    @property
+    def name(self) -> str:
+        return f"{self._label}(c={self.radius:g}, {self.mode})"
+
+    def _params(self) -> FloatArray:
+        return _params(self._kind, self.mode, self.radius, self.radius, nodes=_nodes(self.quadrature_nodes))
+
+    def standard_deviation(self, dim: int = 1) -> float:
+        # per-axis variance of the D-dim radial kernel: <r^2>/D
+        c = self.radius
+        num = sum(a / (k + dim + 2) for k, a in enumerate(self._coef))
+        den = sum(a / (k + dim) for k, a in enumerate(self._coef))
+        return c * math.sqrt(num / den / dim)
+
+
+@dataclass(frozen=True)
+class Lucy(_RadialPolynomial):
     """Lucy's polynomial ``A_D (1 + 3x)(1 - x)^3``, ``x = r / radius < 1`` (MercuryCG's default kernel).
 
     ``A_1 = 5/(4c)``, ``A_2 = 5/(pi c^2)``, ``A_3 = 105/(16 pi c^3)``.
     """
 
-    radius: float
-    mode: str = "point"
-    quadrature_nodes: int | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "radius", _positive("Lucy radius", self.radius))
-        _mode(self.mode)
-        _nodes(self.quadrature_nodes)
-
-    @property
-    def support(self) -> float:
-        return self.radius
-
-    @property
-    def name(self) -> str:
-        return f"Lucy(c={self.radius:g}, {self.mode})"
-
-    def _params(self) -> FloatArray:
-        return _params(kf.KIND_LUCY, self.mode, self.radius, self.radius, nodes=_nodes(self.quadrature_nodes))
-
-    def standard_deviation(self, dim: int = 1) -> float:
-        # per-axis variance of the D-dim radial kernel: <r^2>/D
-        c = self.radius
-        coef = (1.0, 0.0, -6.0, 8.0, -3.0)
-        num = sum(a / (k + dim + 2) for k, a in enumerate(coef))
-        den = sum(a / (k + dim) for k, a in enumerate(coef))
-        return c * math.sqrt(num / den / dim)
+    _label: ClassVar[str] = "Lucy"
+    _kind: ClassVar[int] = kf.KIND_LUCY
+    _coef: ClassVar[tuple[float, ...]] = (1.0, 0.0, -6.0, 8.0, -3.0)
 
 
 @dataclass(frozen=True)
-class Linear(Kernel):
+class Linear(_RadialPolynomial):
     """MercuryCG's linear (cone) kernel ``A_D (1 - r/c)`` for ``r < c = radius``.
 
     ``A_1 = 1/c``, ``A_2 = 3/(pi c^2)``, ``A_3 = 3/(pi c^3)``.
     """
 
-    radius: float
-    mode: str = "point"
-    quadrature_nodes: int | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "radius", _positive("Linear radius", self.radius))
-        _mode(self.mode)
-        _nodes(self.quadrature_nodes)
-
-    @property
-    def support(self) -> float:
-        return self.radius
-
-    @property
-    def name(self) -> str:
-        return f"Linear(c={self.radius:g}, {self.mode})"
-
-    def _params(self) -> FloatArray:
-        return _params(kf.KIND_LINEAR, self.mode, self.radius, self.radius, nodes=_nodes(self.quadrature_nodes))
-
-    def standard_deviation(self, dim: int = 1) -> float:
-        c = self.radius
-        coef = (1.0, -1.0)
-        num = sum(a / (k + dim + 2) for k, a in enumerate(coef))
-        den = sum(a / (k + dim) for k, a in enumerate(coef))
-        return c * math.sqrt(num / den / dim)
-
+    _label: ClassVar[str] = "Linear"
+    _kind: ClassVar[int] = kf.KIND_LINEAR
+    _coef: ClassVar[tuple[float, ...]] = (1.0, -1.0)
 
 def parse_kernel(name: str, width: float | None = None, mode: str = "point") -> Kernel:
     """Build a kernel from a CLI-style name: heaviside, gauss/gaussian, lucy, linear.
