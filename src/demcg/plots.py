@@ -12,8 +12,6 @@ no display are involved.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -27,6 +25,7 @@ from numpy.typing import ArrayLike
 
 from .analysis.fits import BagnoldFit, JanssenFit, MuIFit, PhiIFit
 from .errors import ParameterError
+from .writers.atomic import atomic_path
 
 __all__ = ["plot_bagnold", "plot_pressure", "plot_map", "plot_mui", "field_label", "save_figure"]
 
@@ -60,19 +59,9 @@ def field_label(name: str, units: str | None = None) -> str:
 def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
     """Write ``fig`` as a PNG atomically (temp file in the same folder, then ``os.replace``)."""
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=dpi, bbox_inches="tight")
-        os.replace(tmp, out)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    with atomic_path(out, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
     return out
 
 

@@ -35,8 +35,6 @@ decomposed cases are not written (write into the reconstructed case).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -45,6 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError, ParameterError
+from .atomic import atomic_path
 
 if TYPE_CHECKING:
     from ..fields import Fields
@@ -169,10 +168,7 @@ def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind:
         raise ParameterError(f"{path.name}: {vals.shape[0]} values for a mesh of {mesh.n_cells} cells")
     if not np.all(np.isfinite(vals)):
         raise ParameterError(f"{path.name}: values must be finite (NaN/inf cannot be read by OpenFOAM)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix="") as tmp:
         f = FoamFieldFile(tmp)
         with f:
             header: dict[str, Any] = {"version": 2.0, "format": "ascii", "class": cls,
@@ -184,14 +180,6 @@ def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind:
             f.dimensions = DimensionSet(mass=m, length=length, time=t)
             f.internal_field = vals
             f.boundary_field = _boundary_field(mesh, vals, boundary)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
     return path
 
 
