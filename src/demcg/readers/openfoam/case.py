@@ -48,15 +48,16 @@ def _foam_dict(path: Path) -> dict[str, Any]:
         raise InputError(path, f"cannot parse ({first})") from None
 
 
-def _float(d: dict[str, Any], key: str, path: Path) -> float:
-    """``d[key]`` as a finite float, else an :class:`InputError` naming ``path``."""
+def _float(d: dict[str, Any], key: str, path: Path, where: str = "") -> float:
+    """``d[key]`` as a finite float, else an :class:`InputError` naming ``path`` (and ``where`` in it)."""
     v = d[key]
+    entry = f"{where} entry" if where else "entry"
     try:
         x = float(v)
     except (TypeError, ValueError):
-        raise InputError(path, f"entry {key} = {str(v)[:30]!r} is not a number") from None
+        raise InputError(path, f"{entry} {key} = {str(v)[:30]!r} is not a number") from None
     if not math.isfinite(x):
-        raise InputError(path, f"entry {key} = {v!r} is not finite")
+        raise InputError(path, f"{entry} {key} = {v!r} is not finite")
     return x
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
+from .case import _float
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -111,14 +112,7 @@ def _num(d: Any, key: str, path: Path, where: str, default: float | None = None)
         if default is not None:
             return default
         raise InputError(path, f"{where} has no entry {key}")
-    v = d[key]
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise InputError(path, f"{where} entry {key} = {str(v)[:30]!r} is not a number") from None
-    if not np.isfinite(x):
-        raise InputError(path, f"{where} entry {key} = {v!r} is not finite")
-    return x
+    return _float(d, key, path, where)
 
 
 def _flag(v: Any) -> bool:
