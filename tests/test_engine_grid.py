@@ -335,3 +335,51 @@ def test_coords_centers_and_pyvista_order():
     prof = UniformGrid([0, 0, 0], [2, 4, 6], (4,), average=("x", "z"))
     assert prof.dims == ("y",) and prof.shape == (4,) and prof.shape3 == (1, 4, 1)
     np.testing.assert_allclose(prof.cell_volume(), 2 * 1 * 6)
+
+
+@pytest.mark.parametrize("width,cutoff", [(0.5, 3.0), (0.7, 3.0), (0.5, 4.0)])
+def test_3d_point_gauss_segments_equal_the_closed_form(width, cutoff):
+    """The 3-D point-mode Gaussian segment path (quadrature + recurrences + tabulated erf) against the
+    kernel's own closed-form line integral, for short, typical and long branches (L/w = 0.1 .. 28)."""
+    kernel = Gaussian(width, cutoff=cutoff)
+    rng = np.random.default_rng(7)
+    grid = UniformGrid([-6, -6, -6], [16, 16.5, 17], (88, 90, 92))
+    X = grid.centers()
+    for length in (0.05, 0.3, 1.0, 2.5, 6.0, 0.99 * 12 * width, 14.0):
+        a = rng.uniform(4, 6, 3)
+        d = rng.normal(size=3)
+        b = a + length * d / np.linalg.norm(d)
+        snap = Snapshot.from_arrays(np.array([b, a]), 0.1, density=1.0, contact_i=[0], contact_j=[1],
+                                    contact_force=[[1.0, 0.3, -0.2]], bounds=[[-10] * 3, [20] * 3])
+        s = grid.deposit(snap, kernel)
+        ref = kernel.line_weight(X, a, b)
+        got = -s.contact_stress[:, 0, 0] / (b - a)[0]
+        assert np.abs(got - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("average", [("z",), ("x", "y")])
+def test_averaged_point_gauss_segments_equal_a_fine_midpoint_sum(average):
+    """2-D map and 1-D profile point-mode Gaussian line integrals (the D < 3 closed-form path) against an
+    independent midpoint sum of the lower-dimensional truncated kernel over 200 000 points of the branch."""
+    kernel = Gaussian(0.5)
+    grid = UniformGrid([-3, -3, -3], [5, 5.5, 6], (32, 34, 36))
+    grid = UniformGrid(grid.lower, grid.upper, [1 if "xyz"[k] in average else grid.shape3[k] for k in range(3)],
+                       average=average)
+    res = np.array(["xyz"[k] not in average for k in range(3)])
+    D = int(res.sum())
+    A = kernel._params()[6 + D]
+    vavg = np.prod([(grid.upper - grid.lower)[k] for k in range(3) if not res[k]])
+    X = grid.centers()
+    a = np.array([1.1, 0.7, 2.3])
+    b = a + np.array([0.6, -0.8, 0.45])
+    snap = Snapshot.from_arrays(np.array([b, a]), 0.1, density=1.0, contact_i=[0], contact_j=[1],
+                                contact_force=[[1.0, 0.0, 0.0]], bounds=[[-10] * 3, [20] * 3])
+    got = -grid.deposit(snap, kernel).contact_stress[:, 0, 0] / (b - a)[0]
+    s = (np.arange(200_000) + 0.5) / 200_000
+    ref = np.zeros(len(X))
+    for chunk in np.array_split(s, 40):
+        pts = a[None, :] + chunk[:, None] * (b - a)[None, :]
+        d2 = (((X[:, None, :] - pts[None, :, :]) * res) ** 2).sum(-1)
+        ref += np.where(d2 < kernel.support ** 2, np.exp(-0.5 * d2 / 0.25), 0.0).sum(1)
+    ref *= A / vavg / s.size
+    assert np.abs(got - ref).max() <= 2e-5 * ref.max()

@@ -20,7 +20,8 @@ have one cell there spanning the domain thickness, and fields are per volume usi
 Validation (:class:`~demcg.errors.ParameterError`): cell counts < 1, ``upper <= lower``, a kernel whose
 support exceeds half a periodic length (``2 c > L``), a grid that does not overlap the particles.
 
-Cost: O(items x cells inside the kernel support), memory O(items + 47 float64 per cell); measured
+Cost: O(items x cells inside the kernel support), memory O(items + grid): one accumulator per channel group that is written (26 float64 per cell
+for the particles, 9 for pair contacts, 12 for walls); measured
 timings and the point-mode conservation error are in ``benchmarks/README.md``.
 """
 
@@ -35,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .engine import kfuncs as kf
 from .engine import uniform as eng
-from .engine.items import N_CHANNELS, effective_contact_mode, prepare_items, sums_from_acc
+from .engine.items import CHANNEL_GROUPS, effective_contact_mode, prepare_items, sums_from_groups
 from .engine.sums import Sums
 from .errors import ParameterError
 from .meshes import MeshBase
@@ -45,6 +46,14 @@ FloatArray = NDArray[np.float64]
 AXES = ("x", "y", "z")
 
 __all__ = ["UniformGrid"]
+
+
+def _group(ch0: int) -> tuple[int, int]:
+    """The channel group [first, end) that holds channel ``ch0``."""
+    for g0, g1 in CHANNEL_GROUPS:
+        if g0 <= ch0 < g1:
+            return g0, g1
+    raise ValueError(f"channel {ch0} is in no group")
 
 
 def _axis_set(average: Sequence[str] | str) -> tuple[bool, bool, bool]:
@@ -271,23 +280,34 @@ class UniformGrid(MeshBase):
                                  "or cell mode)")
         cands = [k for k in range(3) if res[k]]
         sa = max(cands, key=lambda k: self.shape3[k]) if cands else 0
-        acc = np.zeros((*self.shape3, N_CHANNELS))
+        # one accumulator per channel group (particles, pair contacts, walls), allocated only when an item
+        # writes into it: contiguous cells of the group's own channels (less memory, better cache use)
+        accs: dict[int, np.ndarray] = {}
+
+        def group_acc(ch0: int) -> tuple[np.ndarray, int]:
+            g0, g1 = _group(ch0)
+            if g0 not in accs:
+                accs[g0] = np.zeros((*self.shape3, g1 - g0))
+            return accs[g0], ch0 - g0
+
         c = float(p[2])
         for pos, vals, ch0 in items.points:
             if pos.shape[0] == 0:
                 continue
+            acc, off = group_acc(ch0)
             sw = int(math.ceil(2.0 * c / gh[sa])) + 2
-            eng.deposit_points(pos, np.ascontiguousarray(vals), ch0, acc, glo, gh, gn, res, per, period, p, D,
+            eng.deposit_points(pos, np.ascontiguousarray(vals), off, acc, glo, gh, gn, res, per, period, p, D,
                                inv_vavg, pmethod, sa, sw)
         for a, e, vals, ch0 in items.segments:
             if a.shape[0] == 0:
                 continue
+            acc, off = group_acc(ch0)
             e = np.ascontiguousarray(e * res[None, :])
             cr = c * math.sqrt(2.0) if p[4] != 0.0 else c
             sw = int(math.ceil((2.0 * cr + float(np.abs(e[:, sa]).max())) / gh[sa])) + 2
-            eng.deposit_segments(np.ascontiguousarray(a), e, np.ascontiguousarray(vals), ch0, acc, glo, gh, gn,
+            eng.deposit_segments(np.ascontiguousarray(a), e, np.ascontiguousarray(vals), off, acc, glo, gh, gn,
                                  res, per, period, p, D, inv_vavg, smethod, sa, sw)
-        return sums_from_acc(acc.reshape(self.n_cells, N_CHANNELS))
+        return sums_from_groups({g0: a.reshape(self.n_cells, -1) for g0, a in accs.items()}, self.n_cells)
 
     def __repr__(self) -> str:
         avg = "".join(AXES[k] for k in range(3) if self.averaged[k])

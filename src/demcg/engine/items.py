@@ -26,6 +26,9 @@ CHANNELS: dict[str, tuple[int, int]] = {
     "wall_stress": (35, 9), "wall_force": (44, 3),
 }
 N_CHANNELS = 47
+#: channel groups [first, end) written by one kind of item: particles, pair contacts, walls. A mesh may keep
+#: one accumulator per group and allocate only those that are written (see :func:`sums_from_groups`).
+CHANNEL_GROUPS: tuple[tuple[int, int], ...] = ((0, 26), (26, 35), (35, 47))
 N_PARTICLE_CHANNELS = 26  # channels 0..25 come from particle items
 CONTACT_MODES = ("line", "contact_point", "particles")
 
@@ -39,6 +42,27 @@ def sums_from_acc(acc: FloatArray) -> Sums:
             out[name] = v[:, 0]
         elif nc == 9:
             out[name] = v.reshape(acc.shape[0], 3, 3)
+        else:
+            out[name] = v
+    return Sums(**out)
+
+
+def sums_from_groups(accs: dict[int, FloatArray], n_cells: int) -> Sums:
+    """A :class:`Sums` viewing per-group accumulators ``{first channel: (C, group width)}`` (no copy).
+
+    Sums of groups without an accumulator are zeros (``np.zeros``: pages never written are not resident).
+    """
+    out = {}
+    for name, (c0, nc) in CHANNELS.items():
+        g0 = next(g for g, e in CHANNEL_GROUPS if g <= c0 < e)
+        if g0 in accs:
+            v = accs[g0][:, c0 - g0:c0 - g0 + nc]
+        else:
+            v = np.zeros((n_cells, nc))
+        if nc == 1:
+            out[name] = v[:, 0]
+        elif nc == 9:
+            out[name] = v.reshape(n_cells, 3, 3)
         else:
             out[name] = v
     return Sums(**out)

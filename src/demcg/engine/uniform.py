@@ -321,6 +321,83 @@ def _point_item(y0: float, y1: float, y2: float, row: int, vals: np.ndarray, ch0
                     base += nch
 
 
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _point_gauss3(y0: float, y1: float, y2: float, v: np.ndarray, accf: np.ndarray, nch: int, ch0: int,
+                  glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, p: np.ndarray, inv_vavg: float,
+                  buf: np.ndarray, ibuf: np.ndarray) -> None:
+    """Point-mode truncated Gaussian of one point on a grid with all three axes resolved.
+
+    The same weights as :func:`_point_item` (``M_POINT_GAUSS``: products of per-axis factors inside the
+    cutoff sphere), with the per-axis factors from a recurrence (exponent quadratic in the cell index;
+    restarted every 16 cells) and the common 26-value rows (particles) added with a fixed trip count.
+    """
+    c = p[2]
+    w = p[3]
+    c2 = c * c
+    inv2w2 = 0.5 / (w * w)
+    y = (y0, y1, y2)
+    for k in range(3):
+        hk = gh[k]
+        i0, i1 = _axis_range(y[k], y[k], c, glo[k], hk, gn[k])
+        if i1 < i0:
+            return
+        ibuf[k, 0] = i0
+        ibuf[k, 1] = i1
+        qk = math.exp(-2.0 * hk * hk * inv2w2)
+        u0 = glo[k] + (i0 + 0.5) * hk - y[k]
+        t = 0.0
+        r = 0.0
+        for i in range(i0, i1 + 1):
+            m = i - i0
+            u = u0 + m * hk
+            if (m & 15) == 0:
+                t = math.exp(-u * u * inv2w2)
+                r = math.exp(-(2.0 * u * hk + hk * hk) * inv2w2)
+            buf[k, 0, m] = u * u
+            buf[k, 1, m] = t
+            t *= r
+            r *= qk
+    A = p[9] * inv_vavg
+    kv = v.shape[0]
+    sj = gn[2] * nch
+    si = gn[1] * sj
+    ax0 = ibuf[0, 0]
+    ax1 = ibuf[1, 0]
+    kz0 = ibuf[2, 0]
+    kz1 = ibuf[2, 1]
+    ux = buf[0, 0]
+    uy = buf[1, 0]
+    uz = buf[2, 0]
+    gx = buf[0, 1]
+    gy = buf[1, 1]
+    gz = buf[2, 1]
+    ihz = 1.0 / gh[2]
+    for i in range(ax0, ibuf[0, 1] + 1):
+        a = i - ax0
+        for j in range(ax1, ibuf[1, 1] + 1):
+            b = j - ax1
+            rxy = ux[a] + uy[b]
+            if rxy >= c2:
+                continue
+            fa = A * gx[a] * gy[b]
+            rz = math.sqrt(c2 - rxy)
+            k0 = max(kz0, int(math.floor((y2 - rz - glo[2]) * ihz - 0.5)))
+            k1 = min(kz1, int(math.floor((y2 + rz - glo[2]) * ihz - 0.5)) + 1)
+            base = i * si + j * sj + k0 * nch + ch0
+            for kk in range(k0, k1 + 1):
+                cidx = kk - kz0
+                if rxy + uz[cidx] < c2:
+                    wgt = fa * gz[cidx]
+                    ub = np.uint64(base)
+                    if kv == 26:
+                        for q in range(26):
+                            accf[ub + np.uint64(q)] += wgt * v[q]
+                    else:
+                        for q in range(kv):
+                            accf[ub + np.uint64(q)] += wgt * v[q]
+                base += nch
+
+
 def deposit_points(pos: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray, glo: np.ndarray,
                    gh: np.ndarray, gn: np.ndarray, res: np.ndarray, per: np.ndarray, period: np.ndarray,
                    p: np.ndarray, D: int, inv_vavg: float, method: int, slab_axis: int, slab_w: int) -> None:
@@ -346,6 +423,8 @@ def _deposit_points(pos: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray
     for k in range(3):
         maxc = max(maxc, int(math.ceil(2.0 * c / gh[k])) + 3)
     accf = acc.reshape(-1)
+    nch = acc.shape[3]
+    fast3 = method == M_POINT_GAUSS and D == 3
     for color in range(4):
         ptr, blocks = _bins(start, nb1, nb2, color, nbins)
         for bn in prange(nbins):
@@ -359,8 +438,12 @@ def _deposit_points(pos: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray
                     m = item[r]
                     for k in range(vals.shape[1]):
                         v[k] = vals[m, k]
-                    _point_item(pos[m, 0] + shift[r, 0], pos[m, 1] + shift[r, 1], pos[m, 2] + shift[r, 2], m,
-                                vals, ch0, acc, glo, gh, gn, res, p, D, inv_vavg, method, buf, ibuf, accf, v)
+                    if fast3:
+                        _point_gauss3(pos[m, 0] + shift[r, 0], pos[m, 1] + shift[r, 1], pos[m, 2] + shift[r, 2], v,
+                                      accf, nch, ch0, glo, gh, gn, p, inv_vavg, buf, ibuf)
+                    else:
+                        _point_item(pos[m, 0] + shift[r, 0], pos[m, 1] + shift[r, 1], pos[m, 2] + shift[r, 2], m,
+                                    vals, ch0, acc, glo, gh, gn, res, p, D, inv_vavg, method, buf, ibuf, accf, v)
 
 
 # --------------------------------------------------------------------------------------- segments
@@ -539,28 +622,31 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
 
 
 # ------------------------------------------------------------ point-mode Gaussian segments (fast path)
-@njit(cache=True, inline="always")
-def _interior(dx: float, dy: float, dz: float, ex: float, ey: float, ez: float, c2: float) -> bool:
-    """Both segment ends (at 0 and e from the start) strictly within the cutoff of the point d."""
-    fx = dx - ex
-    fy = dy - ey
-    fz = dz - ez
-    return dx * dx + dy * dy + dz * dz < c2 and fx * fx + fy * fy + fz * fz < c2
+@njit(cache=True, inline="always", fastmath=True)
+def _add9(accf: np.ndarray, base: int, wgt: float, v0: float, v1: float, v2: float, v3: float, v4: float,
+          v5: float, v6: float, v7: float, v8: float) -> None:
+    """Add ``wgt * v`` to the nine channels at ``accf[base:base + 9]`` (unsigned indices, no wrap-around code)."""
+    ub = np.uint64(base)
+    accf[ub] += wgt * v0
+    accf[ub + np.uint64(1)] += wgt * v1
+    accf[ub + np.uint64(2)] += wgt * v2
+    accf[ub + np.uint64(3)] += wgt * v3
+    accf[ub + np.uint64(4)] += wgt * v4
+    accf[ub + np.uint64(5)] += wgt * v5
+    accf[ub + np.uint64(6)] += wgt * v6
+    accf[ub + np.uint64(7)] += wgt * v7
+    accf[ub + np.uint64(8)] += wgt * v8
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarray, nch: int, ch0: int,
                      glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, res: np.ndarray, p: np.ndarray, D: int,
-                     inv_vavg: float, tab: np.ndarray, fxy: np.ndarray, gw: np.ndarray,
-                     etab: np.ndarray, ibuf: np.ndarray) -> None:
-    """Point-mode truncated-Gaussian line integral of one segment a -> a + e (9 values ``v``).
+                     inv_vavg: float, etab: np.ndarray, ibuf: np.ndarray) -> None:
+    """Point-mode truncated-Gaussian line integral of one segment a -> a + e (9 values ``v``), D < 3.
 
-    Along each grid column the cells whose centre lies within the cutoff of both segment ends (the
-    whole segment inside the kernel support; an interval of the column, found in closed form) get a
-    Gauss-Legendre sum over ``nq`` nodes of products of per-axis Gaussian factors (``tab[k, i, q]``,
-    built once per segment; ``nq`` such that the quadrature error is < 2e-15 of the kernel peak for
-    L / w <= 12). The other cells (segment clipped by the cutoff sphere, or L / w > 12) use the exact
-    closed form with one exp and two tabulated erf.
+    On 2-D maps and 1-D profiles (one or a few cells per column, where per-segment quadrature tables
+    cost more than they save; 3-D grids use :func:`_seg_gauss_point3`): the exact closed form at every
+    cell, with ``exp(-q^2 / 2w^2)`` by recurrence along the column and erf tabulated.
     """
     c = p[2]
     w = p[3]
@@ -587,21 +673,6 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
     ws2i = 1.0 / (kf.SQRT2 * w)
     A = p[6 + D] * inv_vavg
     pref = A * w * kf.SQRT_PI_2 / L
-    lam = L / w
-    use_q = lam <= 12.0 and D == 3  # the per-segment tables pay off only with long columns of cells
-    nq = 0
-    if use_q:
-        nq = min(32, 7 + int(math.ceil(2.0 * lam)))
-        xs = kf.GL_X[nq - 1]
-        wq = kf.GL_W[nq - 1]
-        for q in range(nq):
-            gw[q] = A * wq[q]
-        for k in range(3):
-            for i in range(i0[k], i1[k] + 1):
-                dk = (glo[k] + (i + 0.5) * gh[k] - a[k]) if res[k] else 0.0
-                for q in range(nq):
-                    u = dk - xs[q] * e[k]
-                    tab[k, i - i0[k], q] = math.exp(-u * u * inv2w2)
     v0, v1, v2, v3, v4, v5, v6, v7, v8 = v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]
     exy2 = ex * ex + ey * ey
     zlo = min(a[2], a[2] + ez)
@@ -614,14 +685,10 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
     sx = gn[1] * sy
     for i in range(i0[0], i1[0] + 1):
         dx = (glo[0] + (i + 0.5) * gh[0] - a[0]) if res[0] else 0.0
-        ia = i - i0[0]
         for j in range(i0[1], i1[1] + 1):
             dy = (glo[1] + (j + 0.5) * gh[1] - a[1]) if res[1] else 0.0
-            jb = j - i0[1]
             k0 = i0[2]
             k1 = i1[2]
-            kA = 0
-            kB = -1
             if res[2]:
                 if exy2 > 0.0:
                     t = min(max((dx * ex + dy * ey) / exy2, 0.0), 1.0)
@@ -635,28 +702,6 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
                 rz = math.sqrt(c2 - dxy2)
                 k0 = max(k0, int(math.floor((zlo - rz - glo[2]) / hz - 0.5)))
                 k1 = min(k1, int(math.floor((zhi + rz - glo[2]) / hz - 0.5)) + 1)
-                if use_q:
-                    r0 = c2 - dx * dx - dy * dy
-                    r1 = c2 - (dx - ex) * (dx - ex) - (dy - ey) * (dy - ey)
-                    if r0 > 0.0 and r1 > 0.0:
-                        r0 = math.sqrt(r0)
-                        r1 = math.sqrt(r1)
-                        zA = max(-r0, ez - r1)
-                        zB = min(r0, ez + r1)
-                        if zB > zA:
-                            kA = max(k0, int(math.ceil((zA - gz0) / hz - 0.5)))
-                            kB = min(k1, int(math.floor((zB - gz0) / hz - 0.5)))
-                            # the closed form may be off by one cell in rounding: check the ends
-                            while kA <= kB and not _interior(dx, dy, gz0 + (kA + 0.5) * hz, ex, ey, ez, c2):
-                                kA += 1
-                            while kB >= kA and not _interior(dx, dy, gz0 + (kB + 0.5) * hz, ex, ey, ez, c2):
-                                kB -= 1
-            elif use_q and _interior(dx, dy, 0.0, ex, ey, ez, c2):
-                kA = 0
-                kB = 0
-            if kA <= kB:
-                for q in range(nq):
-                    fxy[q] = gw[q] * tab[0, ia, q] * tab[1, jb, q]
             rxy = dx * dx + dy * dy
             txy = dx * nx + dy * ny
             base = i * sx + j * sy + k0 * nch + ch0
@@ -669,7 +714,7 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
             rq = math.exp(-(bq + aq) * inv2w2) if res[2] else 1.0
             for kk in range(k0, k1 + 1):
                 mrow = kk - k0
-                if mrow > 0 and mrow % 16 == 0:  # restart the recurrence (bounds the error growth)
+                if mrow > 0 and (mrow & 15) == 0:  # restart the recurrence (bounds the error growth)
                     dzr = gz0 + (kk + 0.5) * hz
                     dnr = txy + dzr * nz
                     eq = math.exp(-(rxy + dzr * dzr - dnr * dnr) * inv2w2)
@@ -677,37 +722,223 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
                 ecur = eq
                 eq *= rq
                 rq *= qq
-                if kA <= kk <= kB:
-                    kc = kk - i0[2]
-                    wgt = 0.0
-                    for q in range(nq):
-                        wgt += fxy[q] * tab[2, kc, q]
-                else:
-                    dz = (gz0 + (kk + 0.5) * hz) if res[2] else 0.0
-                    dn = txy + dz * nz
-                    q2 = rxy + dz * dz - dn * dn
-                    if q2 < 0.0:
-                        q2 = 0.0
-                    if q2 >= c2:
-                        base += nch
-                        continue
+                dz = (gz0 + (kk + 0.5) * hz) if res[2] else 0.0
+                dn = txy + dz * nz
+                q2 = max(rxy + dz * dz - dn * dn, 0.0)
+                if q2 < c2:
                     hh = math.sqrt(c2 - q2)
                     u_hi = min(L - dn, hh)
                     u_lo = max(-dn, -hh)
-                    if u_hi <= u_lo:
-                        base += nch
-                        continue
-                    wgt = pref * ecur * (kf.erf_fast(u_hi * ws2i, etab) - kf.erf_fast(u_lo * ws2i, etab))
-                ub = np.uint64(base)  # unsigned: no wrap-around code, the nine updates vectorise better
-                accf[ub] += wgt * v0
-                accf[ub + np.uint64(1)] += wgt * v1
-                accf[ub + np.uint64(2)] += wgt * v2
-                accf[ub + np.uint64(3)] += wgt * v3
-                accf[ub + np.uint64(4)] += wgt * v4
-                accf[ub + np.uint64(5)] += wgt * v5
-                accf[ub + np.uint64(6)] += wgt * v6
-                accf[ub + np.uint64(7)] += wgt * v7
-                accf[ub + np.uint64(8)] += wgt * v8
+                    if u_hi > u_lo:
+                        wgt = pref * ecur * (kf.erf_fast(u_hi * ws2i, etab) - kf.erf_fast(u_lo * ws2i, etab))
+                        _add9(accf, base, wgt, v0, v1, v2, v3, v4, v5, v6, v7, v8)
+                base += nch
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarray, nch: int, ch0: int,
+                      glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, p: np.ndarray, inv_vavg: float,
+                      tab: np.ndarray, fxy: np.ndarray, gw: np.ndarray, etab: np.ndarray, ibuf: np.ndarray) -> None:
+    """:func:`_seg_gauss_point` on a grid with all three axes resolved, with fewer exponentials.
+
+    The same cells and the same formulas (Gauss-Legendre sums of per-axis Gaussian factors where the
+    whole segment is inside the cutoff sphere, the exact closed form elsewhere), but every
+    ``exp(-u^2 / 2w^2)`` on a line of equally spaced cells comes from a two-term recurrence (the
+    exponent is quadratic in the cell index): per-axis quadrature tables cost 2 exp per (axis, node)
+    instead of one per entry, and ``exp(-q^2 / 2w^2)`` (q the distance to the segment's line) needs 3 exp
+    per x-row of cells instead of 2 per column. Recurrences are restarted every 16 steps (relative error
+    below ~1e-13).
+    """
+    c = p[2]
+    w = p[3]
+    c2 = c * c
+    i0 = ibuf[:, 0]
+    i1 = ibuf[:, 1]
+    for k in range(3):
+        lo_ = min(a[k], a[k] + e[k])
+        hi_ = max(a[k], a[k] + e[k])
+        j0, j1 = _axis_range(lo_, hi_, c, glo[k], gh[k], gn[k])
+        if j1 < j0:
+            return
+        i0[k] = j0
+        i1[k] = j1
+    ex, ey, ez = e[0], e[1], e[2]
+    L2 = ex * ex + ey * ey + ez * ez
+    L = math.sqrt(L2)
+    nx, ny, nz = ex / L, ey / L, ez / L
+    inv2w2 = 0.5 / (w * w)
+    ws2i = 1.0 / (kf.SQRT2 * w)
+    A = p[9] * inv_vavg
+    pref = A * w * kf.SQRT_PI_2 / L
+    lam = L / w
+    use_q = lam <= 12.0
+    nq = 0
+    if use_q:
+        nq = min(32, 7 + int(math.ceil(2.0 * lam)))
+        xs = kf.GL_X[nq - 1]
+        wq = kf.GL_W[nq - 1]
+        for q in range(nq):
+            gw[q] = A * wq[q]
+        for k in range(3):
+            hk = gh[k]
+            qk = math.exp(-2.0 * hk * hk * inv2w2)
+            for q in range(nq):
+                u0 = glo[k] + (i0[k] + 0.5) * hk - a[k] - xs[q] * e[k]
+                t = 0.0
+                r = 0.0
+                for i in range(i0[k], i1[k] + 1):
+                    m = i - i0[k]
+                    if (m & 15) == 0:
+                        u = u0 + m * hk
+                        t = math.exp(-u * u * inv2w2)
+                        r = math.exp(-(2.0 * u * hk + hk * hk) * inv2w2)
+                    tab[k, m, q] = t
+                    t *= r
+                    r *= qk
+    v0, v1, v2, v3, v4, v5, v6, v7, v8 = v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]
+    exy2 = ex * ex + ey * ey
+    zlo = min(a[2], a[2] + ez)
+    zhi = max(a[2], a[2] + ez)
+    gz0 = glo[2] - a[2]
+    hy = gh[1]
+    hz = gh[2]
+    kb = i0[2]
+    ihz = 1.0 / hz
+    iexy2 = 1.0 / exy2 if exy2 > 0.0 else 0.0
+    c2in = c2 * (1.0 - 1e-10)
+    dzb = gz0 + (kb + 0.5) * hz
+    aq = hz * hz * (1.0 - nz * nz)  # q2 = q2_b + bq m + aq m^2 along a column from kb
+    qq = math.exp(-2.0 * aq * inv2w2)
+    ay = hy * hy * (1.0 - ny * ny)  # the same along y at kb
+    sig = math.exp(-2.0 * ay * inv2w2)
+    rho = math.exp(2.0 * hz * hy * ny * nz * inv2w2)  # ratio of the column's first z-ratio from j to j + 1
+    sy = gn[2] * nch
+    sx = gn[1] * sy
+    for i in range(i0[0], i1[0] + 1):
+        dx = glo[0] + (i + 0.5) * gh[0] - a[0]
+        ia = i - i0[0]
+        Ej = 0.0
+        sj = 0.0
+        Rj = 0.0
+        for j in range(i0[1], i1[1] + 1):
+            dy = glo[1] + (j + 0.5) * hy - a[1]
+            mj = j - i0[1]
+            if (mj & 15) == 0:  # (re)start the y recurrences at (i, j, kb)
+                dnb = dx * nx + dy * ny + dzb * nz
+                Ej = math.exp(-(dx * dx + dy * dy + dzb * dzb - dnb * dnb) * inv2w2)
+                sj = math.exp(-(2.0 * hy * (dy - ny * dnb) + ay) * inv2w2)
+                Rj = math.exp(-(2.0 * hz * (dzb - nz * dnb) + aq) * inv2w2)
+            eq = Ej
+            rq = Rj
+            Ej *= sj
+            sj *= sig
+            Rj *= rho
+            jb = j - i0[1]
+            if exy2 > 0.0:
+                t = min(max((dx * ex + dy * ey) * iexy2, 0.0), 1.0)
+            else:
+                t = 0.0
+            qx = dx - t * ex
+            qy = dy - t * ey
+            dxy2 = qx * qx + qy * qy
+            if dxy2 >= c2:
+                continue
+            rz = math.sqrt(c2 - dxy2)
+            k0 = max(kb, int(math.floor((zlo - rz - glo[2]) * ihz - 0.5)))
+            k1 = min(i1[2], int(math.floor((zhi + rz - glo[2]) * ihz - 0.5)) + 1)
+            if k1 < k0:
+                continue
+            kA = 0
+            kB = -1
+            if use_q:
+                # interior run from a sphere shrunk by 1e-10 c^2: rounding can only move a cell from the
+                # quadrature to the closed form, which is exact everywhere
+                r0 = c2in - dx * dx - dy * dy
+                r1 = c2in - (dx - ex) * (dx - ex) - (dy - ey) * (dy - ey)
+                if r0 > 0.0 and r1 > 0.0:
+                    r0 = math.sqrt(r0)
+                    r1 = math.sqrt(r1)
+                    zA = max(-r0, ez - r1)
+                    zB = min(r0, ez + r1)
+                    if zB > zA:
+                        kA = max(k0, int(math.ceil((zA - gz0) * ihz - 0.5)))
+                        kB = min(k1, int(math.floor((zB - gz0) * ihz - 0.5)))
+            if kA <= kB:
+                for q in range(nq):
+                    fxy[q] = gw[q] * tab[0, ia, q] * tab[1, jb, q]
+            txy = dx * nx + dy * ny
+            rxy = dx * dx + dy * dy
+            # advance the z recurrence from kb to k0 (restarting directly if the column is long)
+            m0 = k0 - kb
+            if m0 >= 16:
+                dzr = gz0 + (k0 + 0.5) * hz
+                dnr = txy + dzr * nz
+                eq = math.exp(-(dx * dx + dy * dy + dzr * dzr - dnr * dnr) * inv2w2)
+                rq = math.exp(-(2.0 * hz * (dzr - nz * dnr) + aq) * inv2w2)
+            else:
+                for _ in range(m0):
+                    eq *= rq
+                    rq *= qq
+            if kA > kB:  # no interior run: the whole column in closed form
+                kA = k1 + 1
+                kB = k1
+            # [k0, kA): closed form; [kA, kB]: quadrature; (kB, k1]: closed form
+            base = i * sx + j * sy + k0 * nch + ch0
+            for kk in range(k0, kA):
+                if kk > k0 and ((kk - k0) & 15) == 0:  # restart the recurrence (bounds the error growth)
+                    dzr = gz0 + (kk + 0.5) * hz
+                    dnr = txy + dzr * nz
+                    eq = math.exp(-(dx * dx + dy * dy + dzr * dzr - dnr * dnr) * inv2w2)
+                    rq = math.exp(-(2.0 * hz * (dzr - nz * dnr) + aq) * inv2w2)
+                ecur = eq
+                eq *= rq
+                rq *= qq
+                dz = gz0 + (kk + 0.5) * hz
+                dn = txy + dz * nz
+                q2 = max(rxy + dz * dz - dn * dn, 0.0)
+                if q2 < c2:
+                    hh = math.sqrt(c2 - q2)
+                    u_hi = min(L - dn, hh)
+                    u_lo = max(-dn, -hh)
+                    if u_hi > u_lo:
+                        wgt = pref * ecur * (kf.erf_fast(u_hi * ws2i, etab) - kf.erf_fast(u_lo * ws2i, etab))
+                        _add9(accf, base, wgt, v0, v1, v2, v3, v4, v5, v6, v7, v8)
+                base += nch
+            for kk in range(kA, kB + 1):
+                if kk > k0 and ((kk - k0) & 15) == 0:  # restart the recurrence (bounds the error growth)
+                    dzr = gz0 + (kk + 0.5) * hz
+                    dnr = txy + dzr * nz
+                    eq = math.exp(-(dx * dx + dy * dy + dzr * dzr - dnr * dnr) * inv2w2)
+                    rq = math.exp(-(2.0 * hz * (dzr - nz * dnr) + aq) * inv2w2)
+                eq *= rq
+                rq *= qq
+                kc = kk - kb
+                wgt = 0.0
+                for q in range(nq):
+                    wgt += fxy[q] * tab[2, kc, q]
+                _add9(accf, base, wgt, v0, v1, v2, v3, v4, v5, v6, v7, v8)
+                base += nch
+            if kB >= k1:
+                continue
+            for kk in range(kB + 1, k1 + 1):
+                if kk > k0 and ((kk - k0) & 15) == 0:  # restart the recurrence (bounds the error growth)
+                    dzr = gz0 + (kk + 0.5) * hz
+                    dnr = txy + dzr * nz
+                    eq = math.exp(-(dx * dx + dy * dy + dzr * dzr - dnr * dnr) * inv2w2)
+                    rq = math.exp(-(2.0 * hz * (dzr - nz * dnr) + aq) * inv2w2)
+                ecur = eq
+                eq *= rq
+                rq *= qq
+                dz = gz0 + (kk + 0.5) * hz
+                dn = txy + dz * nz
+                q2 = max(rxy + dz * dz - dn * dn, 0.0)
+                if q2 < c2:
+                    hh = math.sqrt(c2 - q2)
+                    u_hi = min(L - dn, hh)
+                    u_lo = max(-dn, -hh)
+                    if u_hi > u_lo:
+                        wgt = pref * ecur * (kf.erf_fast(u_hi * ws2i, etab) - kf.erf_fast(u_lo * ws2i, etab))
+                        _add9(accf, base, wgt, v0, v1, v2, v3, v4, v5, v6, v7, v8)
                 base += nch
 
 
@@ -775,8 +1006,12 @@ def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int
                     if fast_gauss and e[0] * e[0] + e[1] * e[1] + e[2] * e[2] > 1e-24 * p[2] * p[2]:
                         for k in range(vals.shape[1]):
                             v[k] = vals[mm, k]
-                        _seg_gauss_point(a, e, v, accf, nch, ch0, glo, gh, gn, res, p, D, inv_vavg, tab, fxy,
-                                         gw, etab, ibuf)
+                        if D == 3:
+                            _seg_gauss_point3(a, e, v, accf, nch, ch0, glo, gh, gn, p, inv_vavg, tab, fxy, gw,
+                                              etab, ibuf)
+                        else:
+                            _seg_gauss_point(a, e, v, accf, nch, ch0, glo, gh, gn, res, p, D, inv_vavg, etab,
+                                             ibuf)
                     else:
                         _segment_item(a, e, mm, vals, ch0, acc, glo, gh, gn, res, p, D, inv_vavg, method, buf,
                                       ibuf, fxy)
