@@ -261,6 +261,9 @@ CASES: list[Case] = [
     Case("of-cohesion-wall-coeffs-missing", C, sub("constant/kinematicCloudProperties", r"^(\s*)poissonsRatio\s+[^;]+;\n",
                                                    "", nth=1),
          "constant/kinematicCloudProperties", "poissonsRatio"),
+    Case("of-cohesion-wall-patch-without-faces", C,
+         sub("constant/polyMesh/boundary", r"(type\s+wall;\s+inGroups\s+1\(wall\);\s+nFaces\s+)63;", r"\g<1>0;"),
+         "constant/polyMesh/boundary", "no faces|faces"),
     Case("of-cohesion-walldata-nan", C, sub(f"{CC}/collisionRecordsWallData", r"\(\(([-0-9.e+]+) ", "((inf "),
          f"{CC}/collisionRecordsWallData", "not finite"),
     # ---- LAMMPS / LIGGGHTS

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import glob as _glob
 import gzip
+import itertools
 import math
 import re
 import zlib
@@ -86,11 +87,17 @@ class _SafeText:
             raise self._fail(exc) from None
 
     def __iter__(self) -> Iterator[str]:
-        while True:
-            line = self.readline()
-            if not line:
-                return
-            yield line
+        try:
+            yield from self._fh
+        except (OSError, EOFError, zlib.error) as exc:
+            raise self._fail(exc) from None
+
+    def readlines_n(self, n: int) -> list[str]:
+        """The next ``n`` lines (fewer at the end of the file)."""
+        try:
+            return list(itertools.islice(self._fh, n))
+        except (OSError, EOFError, zlib.error) as exc:
+            raise self._fail(exc) from None
 
     def read(self) -> str:
         try:

@@ -25,6 +25,7 @@ periodic: three bools, when there is no ``.restart``.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -285,14 +286,11 @@ def _data_blocks(path: Path, want: set[float] | None, parse: bool = True) -> Ite
             n = int(hdr[0])
             ncol = 14 if len(hdr) == 8 else 8
             first = lineno + 1
-            rows: list[str] = []
-            for _ in range(n):
-                s = fh.readline()
-                if not s:
-                    raise InputError(path, f"truncated block at t = {hdr[1]:g}: {n} particles announced, "
-                                           f"{len(rows)} found", lineno + 1)
-                lineno += 1
-                rows.append(s)
+            rows = fh.readlines_n(n)
+            if len(rows) < n:
+                raise InputError(path, f"truncated block at t = {hdr[1]:g}: {n} particles announced, "
+                                       f"{len(rows)} found", lineno + len(rows) + 1)
+            lineno += n
             data = None
             if parse and (want is None or _has(want, hdr[1])):
                 data = parse_rows(rows, ncol, path, first, what="particle line")
@@ -304,41 +302,70 @@ def _has(want: set[float], t: float) -> bool:
     return any(abs(t - x) <= 1e-9 * max(abs(t), abs(x), 1e-300) or t == x for x in want)
 
 
-def _fstat_block(path: Path, t: float) -> _Block | None:
-    """The .fstat block at time t (None if absent)."""
+#: block index of each .fstat file read in this process: (path, mtime, size) -> [(time, header line)]
+_FSTAT_INDEX: dict[tuple[str, int, int], list[tuple[float, int]]] = {}
+
+
+def _fstat_index(path: Path) -> list[tuple[float, int]]:
+    """The blocks of a .fstat file: (time, line number of its first '#' header line), checked once.
+
+    Cached per file (path, modification time, size), so reading a series costs one scan of the file
+    plus each block's own lines, not a scan from the start per snapshot.
+    """
+    try:
+        st = path.stat()
+        key: tuple[str, int, int] | None = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None
+    if key is not None and key in _FSTAT_INDEX:
+        return _FSTAT_INDEX[key]
+    blocks: list[tuple[float, int]] = []
     with open_text(path) as fh:
         lineno = 0
         cur_t: float | None = None
-        rows: list[str] = []
-        first = 0
         hdr_left = 0
         for line in fh:
             lineno += 1
             if line.startswith("#"):
                 if hdr_left == 0:
-                    if cur_t is not None and _has({t}, cur_t):
-                        return _Block(cur_t, [], parse_rows(rows, 16, path, first, what="contact line"), first)
                     w = line[1:].split()
                     try:
                         cur_t = float(w[0])
                     except (ValueError, IndexError):
                         raise InputError(path, "bad .fstat block header (expected '# t 1')", lineno) from None
-                    rows = []
+                    blocks.append((cur_t, lineno))
                     hdr_left = 2
                 else:
                     hdr_left -= 1
-                first = lineno + 1
                 continue
             if cur_t is None:
                 raise InputError(path, "not a MercuryDPM .fstat file (no '# t' block header)", lineno)
             if hdr_left:
                 raise InputError(path, "truncated .fstat block header (expected 3 '#' lines)", lineno)
-            if line.strip() and _has({t}, cur_t):
-                rows.append(line)
-        if cur_t is not None and _has({t}, cur_t):
-            if hdr_left:
-                raise InputError(path, "file ends inside a .fstat block header", lineno)
-            return _Block(cur_t, [], parse_rows(rows, 16, path, first, what="contact line"), first)
+        if hdr_left:
+            raise InputError(path, "file ends inside a .fstat block header", lineno)
+    if key is not None:
+        if len(_FSTAT_INDEX) >= 16:
+            _FSTAT_INDEX.pop(next(iter(_FSTAT_INDEX)))
+        _FSTAT_INDEX[key] = blocks
+    return blocks
+
+
+def _fstat_block(path: Path, t: float) -> _Block | None:
+    """The .fstat block at time t (None if absent)."""
+    blocks = _fstat_index(path)
+    for k, (bt, start) in enumerate(blocks):
+        if not _has({t}, bt):
+            continue
+        first = start + 3
+        stop = blocks[k + 1][1] if k + 1 < len(blocks) else None
+        with open_text(path) as fh:
+            it = iter(fh)
+            for _ in itertools.islice(it, first - 1):
+                pass
+            lines = list(itertools.islice(it, None if stop is None else stop - first))
+        rows = [ln for ln in lines if ln.strip()]
+        return _Block(bt, [], parse_rows(rows, 16, path, first, what="contact line"), first)
     return None
 
 

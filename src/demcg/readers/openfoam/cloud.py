@@ -298,6 +298,9 @@ def assign_walls(case: FoamCase, sites: FloatArray, faces: bool = False) -> IntA
                 tri_c.append(p[fp[(q + 1) % fp.size]])
                 tri_w.append(wi)
                 tri_f.append(fidx)
+    if not tri_a:
+        raise InputError(case.mesh.dir / "boundary", f"the cloud has wall contacts but the wall patches "
+                                                     f"({', '.join(names)}) have no faces")
     A, B, C = np.array(tri_a), np.array(tri_b), np.array(tri_c)
     W = np.array(tri_f if faces else tri_w, np.int64)
     out = np.empty(k, np.int64)
