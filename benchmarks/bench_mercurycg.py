@@ -17,7 +17,9 @@ MercuryCG's user time) and wall time:
   particles excluded (``exclude_fixed=True``, what MercuryCG evaluates);
 * ``average``: ``coarse_grain`` of the in-memory list (deposit + running sums + standard errors of every
   derived field across snapshots; MercuryCG computes no standard errors);
-* ``pipeline``: ``coarse_grain(read_series(...))``, reading included: the like-for-like number.
+* ``pipeline``: ``coarse_grain(read_series(...))``, reading included, with standard errors;
+* ``pipeline, no SEs``: the same with ``standard_errors=False`` (only the running sums, as MercuryCG's
+  ``-timeaverage``, which computes no standard errors): the like-for-like number.
 
 Usage::
 
@@ -122,6 +124,9 @@ def child(data: Path, n_snap: int, dask: bool) -> dict[str, Any]:
     with Clock() as c:
         demcg.coarse_grain(iter(series), grid, kern)  # an iterator: serial path with the prefetch thread
     out["pipeline"] = (c.cpu / n_snap, c.wall / n_snap)
+    with Clock() as c:
+        demcg.coarse_grain(iter(series), grid, kern, standard_errors=False)
+    out["pipeline_nose"] = (c.cpu / n_snap, c.wall / n_snap)
     if dask:
         from demcg.parallel import open_scheduler
 
@@ -131,8 +136,13 @@ def child(data: Path, n_snap: int, dask: bool) -> dict[str, Any]:
             with Clock() as c:
                 demcg.coarse_grain(series, grid, kern, scheduler=client)
             w1 = client.run(time.process_time)
+            with Clock() as c2:
+                demcg.coarse_grain(series, grid, kern, scheduler=client, standard_errors=False)
+            w2 = client.run(time.process_time)
         out["dask2"] = (c.cpu / n_snap, c.wall / n_snap)
         out["dask2_workers_cpu"] = sorted((w1[k] - w0[k]) / n_snap for k in w1)
+        out["dask2_nose"] = (c2.cpu / n_snap, c2.wall / n_snap)
+        out["dask2_nose_workers_cpu"] = sorted((w2[k] - w1[k]) / n_snap for k in w2)
     return out
 
 
@@ -190,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = [("read (.data + .fstat)", "read"), ("deposit (engine)", "deposit"),
             ("deposit, fixed base excluded", "deposit_nofixed"),
             ("coarse_grain in memory (+ averages, SEs)", "average"),
-            ("pipeline: coarse_grain(read_series)", "pipeline")]
+            ("pipeline: coarse_grain(read_series)", "pipeline"),
+            ("pipeline, no SEs (standard_errors=False)", "pipeline_nose")]
     for label, key in rows:
         print(f"{label:<44} {fmt(results[1][key])} {fmt(results[2][key])}")
     if "dask2" in results[2]:
@@ -199,13 +210,20 @@ def main(argv: list[str] | None = None) -> int:
         wc = d2["dask2_workers_cpu"]
         print(f"{'  (cpu of each worker; cpu column = client)':<44} {'':>19} "
               + " ".join(f"{v:>9.3f}" for v in wc))
+        print(f"{'pipeline, Dask 2 workers, no SEs':<44} {fmt(None)} {fmt(d2['dask2_nose'])}")
+        wc = d2["dask2_nose_workers_cpu"]
+        print(f"{'  (cpu of each worker; cpu column = client)':<44} {'':>19} "
+              + " ".join(f"{v:>9.3f}" for v in wc))
     print("\nratio MercuryCG / demcg (per snapshot; > 1: demcg faster)")
-    one_cpu = results[1]["pipeline"][0]
-    two_wall = results[2]["pipeline"][1]
-    best2 = min(two_wall, results[2].get("dask2", (None, float("inf")))[1])
-    print(f"  pipeline, 1 core (cpu time):        {merc / one_cpu:5.2f}x   (target >= 2)")
+    inf = (None, float("inf"))
+    one_cpu = results[1]["pipeline_nose"][0]
+    best2 = min(results[2]["pipeline_nose"][1], results[2].get("dask2_nose", inf)[1])
+    print(f"  pipeline, no SEs, 1 core (cpu time):  {merc / one_cpu:5.2f}x   (target >= 2)")
+    print(f"  pipeline, no SEs, 2 cores (wall, best): {merc / best2:5.2f}x   (target >= 3)")
+    best2_se = min(results[2]["pipeline"][1], results[2].get("dask2", inf)[1])
+    print(f"  pipeline with SEs, 1 core (cpu time): {merc / results[1]['pipeline'][0]:5.2f}x")
+    print(f"  pipeline with SEs, 2 cores (wall):    {merc / best2_se:5.2f}x")
     print(f"  engine only, 1 core (cpu time):     {merc / results[1]['deposit'][0]:5.2f}x")
-    print(f"  pipeline, 2 cores (wall, best):     {merc / best2:5.2f}x   (target >= 3)")
     if "dask2" in results[2]:
         busiest = max(results[2]["dask2_workers_cpu"]) + results[2]["dask2"][0]
         print(f"  pipeline, 2 workers, projected for 2 idle cores (busiest worker cpu + client cpu = "

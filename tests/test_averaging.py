@@ -86,6 +86,22 @@ def test_three_snapshots_mean_and_standard_error_by_hand() -> None:
     assert "occupied_se" not in ds
 
 
+def test_without_standard_errors_the_same_means_and_no_derivation(monkeypatch: pytest.MonkeyPatch) -> None:
+    with_se = coarse_grain([snapshot(k) for k in range(3)], mesh(), None)
+    calls = []
+    import demcg.averaging as averaging
+
+    real = averaging.derive
+    monkeypatch.setattr(averaging, "derive", lambda *a, **k: calls.append(1) or real(*a, **k))
+    no_se = coarse_grain([snapshot(k) for k in range(3)], mesh(), None, standard_errors=False)
+    assert calls == []  # the per-snapshot fields are never derived
+    assert no_se.se == {} and no_se.time_averaged and no_se.n_snapshots == 3
+    for name in ("rho", "u", "sigma_k", "sigma", "p", "T"):
+        np.testing.assert_array_equal(no_se[name], with_se[name])
+    ds = no_se.to_xarray()
+    assert not any(str(v).endswith("_se") for v in ds.data_vars) and ds.attrs["time_averaged"] == 1
+
+
 def test_streaming_holds_one_snapshot_at_a_time() -> None:
     refs: list[weakref.ref[demcg.Snapshot]] = []
 

@@ -113,6 +113,13 @@ def test_profile_csv_with_standard_errors(tmp_path: Path, fake_reader: list[Any]
     np.testing.assert_allclose(df["u_x"], [2.0, 0, 0, 0, 0], rtol=1e-12)  # <momentum>/<rho>
     np.testing.assert_allclose(df["u_x_se"], [np.std([1, 2, 3], ddof=1) / np.sqrt(3), 0, 0, 0, 0], rtol=1e-12)
     assert "# sign: tension-positive (Cauchy)" in path.read_text()
+    # --no-se: the same averaged profile, no standard-error columns
+    rc, _, err = run(["profile", "case", "--axis", "y", "--bins", "5", "--kernel", "heaviside",
+                      "--times", "all", "--no-se", "-o", path], capsys)
+    assert rc == 0, err
+    df2 = pd.read_csv(path, comment="#")
+    assert not any(c.endswith("_se") for c in df2.columns)
+    np.testing.assert_array_equal(df2["u_x"], df["u_x"])
     # one time: a plain profile without _se columns, --range restricts the axis
     rc, _, err = run(["profile", "case", "--axis", "x", "--bins", "2", "--range", "0", "0.02",
                       "--kernel", "heaviside", "--times", "latest", "-o", path], capsys)

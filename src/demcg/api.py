@@ -132,6 +132,7 @@ def coarse_grain(
     sign: str = "tension",
     progress: bool = False,
     scheduler: Any = None,
+    standard_errors: bool = True,
 ) -> Fields:
     """Coarse-grain one snapshot, or time-average a series of them, on ``mesh`` with ``kernel``.
 
@@ -162,6 +163,10 @@ def coarse_grain(
         snapshots whose partial averages are merged in time order (equal to the serial result to
         rounding), and one snapshot on a ``UniformGrid`` is split into spatial blocks. See
         :mod:`demcg.parallel`.
+    standard_errors:
+        For a series: keep the standard error of every output field (default). ``False`` accumulates
+        only the sums (no per-snapshot derivation of the fields, as MercuryCG's ``-timeaverage``): the
+        same averaged fields, no ``_se`` variables, less work per snapshot.
 
     Returns
     -------
@@ -197,6 +202,7 @@ def coarse_grain(
         snapshot_or_iterable = _checked(snapshot_or_iterable, mesh, kernel)
     with _progress_bar(progress, total) as step:
         avg, meta = parallel.time_average(snapshot_or_iterable, mesh, kernel, contacts=contacts, sign=sign,
-                                          names=names, scheduler=scheduler, on_snapshot=step)
+                                          names=names if standard_errors else (), scheduler=scheduler,
+                                          on_snapshot=step)
     return Fields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
                   n_snapshots=avg.n, se=avg.standard_errors(), metadata=meta, **common)

@@ -44,7 +44,8 @@ class TimeAverager:
     sign:
         "tension" or "compression" (the standard errors do not depend on it).
     names:
-        Derived fields whose standard errors to keep (default all).
+        Derived fields whose standard errors to keep (default all; an empty selection keeps none, and the
+        per-snapshot fields are then never derived: only the sums are accumulated).
     """
 
     def __init__(
@@ -60,7 +61,8 @@ class TimeAverager:
         self.dim = int(dim)
         self.empty_axis = empty_axis if dim == 2 else None
         self.sign = check_sign(sign)
-        self.names = tuple(n for n in check_names(names) if n not in _NO_SE)
+        sel = None if names is None else ((names,) if isinstance(names, str) else tuple(names))
+        self.names = () if sel == () else tuple(n for n in check_names(sel) if n not in _NO_SE)
         self.n = 0
         self.times: list[float] = []
         self._total = Sums.zeros(self.n_cells)
@@ -74,8 +76,8 @@ class TimeAverager:
         if dim is not None and int(dim) != self.dim:
             raise ParameterError(f"cannot average a {dim}-D snapshot with {self.dim}-D ones")
         self._total += sums
-        derived = derive(sums, self.dim, self.empty_axis, self.sign)
         self.n += 1
+        derived = derive(sums, self.dim, self.empty_axis, self.sign) if self.names else {}
         for name in self.names:
             x = np.asarray(derived[name], dtype=np.float64)
             if self.n == 1:

@@ -288,6 +288,8 @@ _SCHED_HELP = ("Run on Dask: threads, processes (local clusters) or tcp://HOST:P
                "default serial.")
 _RESUME_HELP = ("Continue an interrupted series: keep the per-time files already in the output folder "
                 "(complete, same mesh/kernel/contacts/sign), compute only the missing times.")
+_NO_SE_HELP = ("Time averages without standard errors (no per-snapshot derivation of the fields: faster, "
+               "as MercuryCG's -timeaverage).")
 _WIDTH_HELP = ("Kernel width in metres (Gaussian standard deviation; Lucy/linear/top-hat radius), "
                "or in mean particle diameters: 1d, 2.5d.")
 
@@ -315,6 +317,7 @@ def fields_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     resume: bool = typer.Option(False, "--resume", help=_RESUME_HELP),
+    no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
 ) -> None:
     """Coarse-grain a DEM case into VTK fields: one file per time plus a .pvd, or one time average.
 
@@ -354,7 +357,7 @@ def fields_command(
         target = vtk_mesh(mesh)
     else:
         target = openfoam_mesh(case)
-    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign}
+    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se}
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
         _fields_output(series, target, kern, output, time_average, quiet, kw, resume)
 
@@ -414,6 +417,7 @@ def profile_command(
     select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
+    no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
 
@@ -444,7 +448,7 @@ def profile_command(
     counts[ax] = bins
     others = tuple(a for k, a in enumerate(AXES) if k != ax)
     target = uniform_grid(first, lo, hi, (counts[0], counts[1], counts[2]), others)
-    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign}
+    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se}
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
         if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
             f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)
