@@ -19,7 +19,8 @@ MercuryCG's user time) and wall time:
   derived field across snapshots; MercuryCG computes no standard errors);
 * ``pipeline``: ``coarse_grain(read_series(...))``, reading included, with standard errors;
 * ``pipeline, no SEs``: the same with ``standard_errors=False`` (only the running sums, as MercuryCG's
-  ``-timeaverage``, which computes no standard errors): the like-for-like number.
+  ``-timeaverage``, which computes no standard errors) and ``exclude_fixed=True`` (the fixed base as a
+  boundary, as MercuryCG: "Fixed particles are not counted" in its fields): the like-for-like number.
 
 Usage::
 
@@ -125,7 +126,7 @@ def child(data: Path, n_snap: int, dask: bool) -> dict[str, Any]:
         demcg.coarse_grain(iter(series), grid, kern)  # an iterator: serial path with the prefetch thread
     out["pipeline"] = (c.cpu / n_snap, c.wall / n_snap)
     with Clock() as c:
-        demcg.coarse_grain(iter(series), grid, kern, standard_errors=False)
+        demcg.coarse_grain(iter(series), grid, kern, standard_errors=False, exclude_fixed=True)
     out["pipeline_nose"] = (c.cpu / n_snap, c.wall / n_snap)
     if dask:
         from demcg.parallel import open_scheduler
@@ -137,7 +138,7 @@ def child(data: Path, n_snap: int, dask: bool) -> dict[str, Any]:
                 demcg.coarse_grain(series, grid, kern, scheduler=client)
             w1 = client.run(time.process_time)
             with Clock() as c2:
-                demcg.coarse_grain(series, grid, kern, scheduler=client, standard_errors=False)
+                demcg.coarse_grain(series, grid, kern, scheduler=client, standard_errors=False, exclude_fixed=True)
             w2 = client.run(time.process_time)
         out["dask2"] = (c.cpu / n_snap, c.wall / n_snap)
         out["dask2_workers_cpu"] = sorted((w1[k] - w0[k]) / n_snap for k in w1)
@@ -201,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
             ("deposit, fixed base excluded", "deposit_nofixed"),
             ("coarse_grain in memory (+ averages, SEs)", "average"),
             ("pipeline: coarse_grain(read_series)", "pipeline"),
-            ("pipeline, no SEs (standard_errors=False)", "pipeline_nose")]
+            ("pipeline, no SEs, fixed base excluded", "pipeline_nose")]
     for label, key in rows:
         print(f"{label:<44} {fmt(results[1][key])} {fmt(results[2][key])}")
     if "dask2" in results[2]:

@@ -383,3 +383,77 @@ def test_averaged_point_gauss_segments_equal_a_fine_midpoint_sum(average):
         ref += np.where(d2 < kernel.support ** 2, np.exp(-0.5 * d2 / 0.25), 0.0).sum(1)
     ref *= A / vavg / s.size
     assert np.abs(got - ref).max() <= 2e-5 * ref.max()
+
+
+def test_deposit_into_a_running_sum_equals_the_sum_of_deposits():
+    """UniformGrid.deposit(..., out=acc) adds into acc: equal to adding separate deposits (to rounding),
+    including a group (walls) that only a later snapshot writes; a grid of another shape is refused."""
+    kernel = Gaussian(0.6)
+    grid = UniformGrid([0, 0, -1], [4, 4, 5], (6, 5, 7))
+    base = synthetic_packing(n=4)
+    p, c = base.particles, base.contacts
+    snaps = [base]
+    for k in (1, 2):
+        kw = {}
+        if k == 2:  # walls only in the last snapshot
+            kw = {"wall_i": [0, 3], "wall_force": [[0, 0, 1.0], [0.2, 0, 2.0]],
+                  "wall_point": [p.position[0] - [0, 0, 0.1], p.position[3] - [0, 0, 0.1]]}
+        snaps.append(Snapshot.from_arrays(p.position + 0.05 * k, p.diameter, mass=p.mass, velocity=p.velocity * k,
+                                          contact_i=c.i, contact_j=c.j, contact_force=c.force * (1 + k),
+                                          bounds=[base.lower, base.upper], periodic=base.periodic, **kw))
+    acc = grid.accumulator()
+    for s in snaps:
+        total = grid.deposit(s, kernel, out=acc)
+    ref = grid.deposit(snaps[0], kernel) + grid.deposit(snaps[1], kernel) + grid.deposit(snaps[2], kernel)
+    assert np.abs(ref.wall_force).max() > 0
+    for name, v in ref.as_dict().items():
+        np.testing.assert_allclose(getattr(total, name), v, rtol=0, atol=1e-13 * max(np.abs(v).max(), 1e-300))
+    with pytest.raises(ParameterError, match="accumulator is for a grid"):
+        UniformGrid([0, 0, -1], [4, 4, 5], (6, 5, 8)).deposit(base, kernel, out=acc)
+
+
+def test_time_average_without_standard_errors_on_a_grid_equals_the_one_with():
+    from demcg.api import coarse_grain
+
+    base = synthetic_packing(n=4)
+    p, c = base.particles, base.contacts
+    snaps = [Snapshot.from_arrays(p.position, p.diameter, mass=p.mass, velocity=p.velocity * (1 + 0.3 * k),
+                                  contact_i=c.i, contact_j=c.j, contact_force=c.force * (1 + k),
+                                  bounds=[base.lower, base.upper], periodic=base.periodic, time=0.1 * k)
+             for k in range(3)]
+    grid = UniformGrid([0, 0, -1], [4, 4, 5], (6, 5, 7))
+    a = coarse_grain(snaps, grid, Gaussian(0.6))
+    b = coarse_grain(iter(snaps), grid, Gaussian(0.6), standard_errors=False)
+    assert b.se == {} and b.n_snapshots == 3 and b.times == a.times
+    for name in ("rho", "u", "sigma_k", "sigma_c", "sigma", "p", "T", "fabric"):
+        np.testing.assert_allclose(b[name], a[name], rtol=1e-12, atol=1e-12 * np.abs(a[name]).max())
+
+
+def test_coarse_grain_exclude_fixed_equals_the_grid_deposit():
+    """coarse_grain(..., exclude_fixed=True) passes the option to UniformGrid.deposit on every path
+    (one snapshot, a series with and without standard errors, spatial blocks on Dask threads)."""
+    from demcg.api import coarse_grain
+    from demcg.fields import derive
+
+    snap = synthetic_packing(n=4, fixed=True)
+    assert snap.particles.fixed.any() and not snap.particles.fixed.all()
+    grid = UniformGrid([0, 0, -1], [4, 4, 5], (6, 5, 7))
+    k = Gaussian(0.6)
+    ref = derive(grid.deposit(snap, k, exclude_fixed=True), 3, None, "tension")
+    full = derive(grid.deposit(snap, k), 3, None, "tension")
+    assert not np.allclose(ref["rho"], full["rho"])
+    one = coarse_grain(snap, grid, k, exclude_fixed=True)
+    series = coarse_grain([snap, snap], grid, k, exclude_fixed=True)
+    nose = coarse_grain(iter([snap, snap]), grid, k, exclude_fixed=True, standard_errors=False)
+    blocks = coarse_grain(snap, grid, k, exclude_fixed=True, scheduler="threads")
+    for f in (one, series, nose, blocks):
+        for name in ("rho", "u", "sigma_c", "sigma_w", "wall_force", "p"):
+            np.testing.assert_allclose(f[name], ref[name], rtol=1e-12, atol=1e-12 * np.abs(ref[name]).max())
+    assert one.attrs["fixed_particles"] == "boundary (excluded)"
+    assert coarse_grain(snap, grid, k).attrs["fixed_particles"] == "particles"
+    import pyvista as pv
+
+    from demcg.mesh_vtk import Mesh
+
+    with pytest.raises(ParameterError, match="exclude_fixed needs a UniformGrid"):
+        coarse_grain(snap, Mesh(pv.ImageData(dimensions=(3, 3, 3), spacing=(2, 2, 3))), k, exclude_fixed=True)

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 from . import parallel
 from .errors import ParameterError
 from .fields import Fields, check_names, check_sign
+from .grid import UniformGrid
 from .snapshot import Snapshot
 
 if TYPE_CHECKING:
@@ -133,6 +134,7 @@ def coarse_grain(
     progress: bool = False,
     scheduler: Any = None,
     standard_errors: bool = True,
+    exclude_fixed: bool = False,
 ) -> Fields:
     """Coarse-grain one snapshot, or time-average a series of them, on ``mesh`` with ``kernel``.
 
@@ -167,6 +169,10 @@ def coarse_grain(
         For a series: keep the standard error of every output field (default). ``False`` accumulates
         only the sums (no per-snapshot derivation of the fields, as MercuryCG's ``-timeaverage``): the
         same averaged fields, no ``_se`` variables, less work per snapshot.
+    exclude_fixed:
+        Treat fixed particles (``Particles.fixed``, e.g. MercuryDPM's rough base) as a boundary, as
+        MercuryCG does: they are left out of the particle fields and their contacts with free particles
+        count as wall contacts (``UniformGrid`` only; see ``UniformGrid.deposit``).
 
     Returns
     -------
@@ -179,8 +185,11 @@ def coarse_grain(
     if contacts not in CONTACT_MODES:
         raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
     parallel.check_scheduler(scheduler)
+    if exclude_fixed and not isinstance(mesh, UniformGrid):
+        raise ParameterError(f"exclude_fixed needs a UniformGrid mesh, not a {type(mesh).__name__}")
     if not callable(getattr(mesh, "deposit", None)):
         raise ParameterError(f"mesh must be a demcg mesh (UniformGrid, Mesh, OpenFOAMMesh), got {type(mesh).__name__}")
+    fixed_meta = {"fixed_particles": "boundary (excluded)" if exclude_fixed else "particles"}
     common = {"kernel": kernel, "sign": sign, "contacts": _effective_contacts(kernel, contacts),
               "variables": names}
 
@@ -189,9 +198,10 @@ def coarse_grain(
         check_support_and_overlap(mesh, snap, kernel)
         for _ in _progress([snap], progress):
             pass
-        sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, scheduler=scheduler)
+        sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, scheduler=scheduler,
+                                exclude_fixed=exclude_fixed)
         return Fields(sums, mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis,
-                      n_snapshots=1, metadata=_metadata(snap), **common)
+                      n_snapshots=1, metadata={**_metadata(snap), **fixed_meta}, **common)
 
     if isinstance(snapshot_or_iterable, str | bytes) or not isinstance(snapshot_or_iterable, Iterable):
         raise ParameterError("coarse_grain takes a Snapshot or an iterable of Snapshots "
@@ -203,6 +213,7 @@ def coarse_grain(
     with _progress_bar(progress, total) as step:
         avg, meta = parallel.time_average(snapshot_or_iterable, mesh, kernel, contacts=contacts, sign=sign,
                                           names=names if standard_errors else (), scheduler=scheduler,
-                                          on_snapshot=step)
+                                          on_snapshot=step, exclude_fixed=exclude_fixed)
     return Fields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
-                  n_snapshots=avg.n, se=avg.standard_errors(), metadata=meta, **common)
+                  n_snapshots=avg.n, se=avg.standard_errors(), metadata={**meta, **fixed_meta},
+                  **common)

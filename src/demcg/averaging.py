@@ -14,7 +14,7 @@ the standard errors are NaN (undefined), never 0.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -89,6 +89,20 @@ class TimeAverager:
             self._m2[name] += delta * (x - self._mean[name])
         if time is not None:
             self.times.append(float(time))
+
+    def add_total(self, sums: Sums, times: Sequence[float | None]) -> None:
+        """Add the *sum* of the sums of ``len(times)`` snapshots at once (no standard errors kept only).
+
+        For callers that accumulate the snapshots themselves (e.g. ``UniformGrid.deposit(..., out=)``);
+        refused when standard errors are kept, which need each snapshot's fields.
+        """
+        if self.names:
+            raise ParameterError("add_total needs an average without standard errors (names=())")
+        if sums.n_cells != self.n_cells:
+            raise ParameterError(f"sums have {sums.n_cells} cells, the average has {self.n_cells}")
+        self._total += sums
+        self.n += len(times)
+        self.times.extend(float(t) for t in times if t is not None)
 
     def merge(self, other: TimeAverager) -> None:
         """Append the snapshots of ``other`` (taken after this one's) to this average.

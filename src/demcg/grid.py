@@ -45,7 +45,23 @@ from .snapshot import Snapshot
 FloatArray = NDArray[np.float64]
 AXES = ("x", "y", "z")
 
-__all__ = ["UniformGrid"]
+__all__ = ["UniformGrid", "GridAccumulator"]
+
+
+class GridAccumulator:
+    """A running sum of :meth:`UniformGrid.deposit` results: one array per channel group, made on first write.
+
+    ``groups`` maps the first channel of a group (:data:`~demcg.engine.items.CHANNEL_GROUPS`) to its
+    ``(nx, ny, nz, width)`` array; :meth:`sums` views the total as a :class:`Sums`.
+    """
+
+    def __init__(self, shape3: tuple[int, int, int]) -> None:
+        self.shape3 = shape3
+        self.groups: dict[int, np.ndarray] = {}
+
+    def sums(self) -> Sums:
+        n = int(np.prod(self.shape3))
+        return sums_from_groups({g0: a.reshape(n, -1) for g0, a in self.groups.items()}, n)
 
 
 def _group(ch0: int) -> tuple[int, int]:
@@ -231,8 +247,13 @@ class UniformGrid(MeshBase):
                                      "the particles")
         return avg[0], avg[1], avg[2]
 
+    def accumulator(self) -> GridAccumulator:
+        """An empty running sum for :meth:`deposit` ``(..., out=acc)`` (no memory until written)."""
+        return GridAccumulator(self.shape3)
+
     def deposit(self, snapshot: Snapshot, kernel: Any, contacts: str = "line",
-                exclude_fixed: bool = False, mercury_visit: bool = False) -> Sums:
+                exclude_fixed: bool = False, mercury_visit: bool = False,
+                out: GridAccumulator | None = None) -> Sums:
         """Kernel-weighted sums of ``snapshot`` on the cell centres (see :mod:`demcg.engine.sums`).
 
         Parameters
@@ -251,6 +272,10 @@ class UniformGrid(MeshBase):
             the bounding box of its end points, per axis, as MercuryCG does (point-mode kernels only).
             This only changes ``Gaussian(..., mercury_compatible=True)`` on grids with 2 or 3 resolved
             axes, whose weight reaches ``sqrt(2)`` cutoffs; see :mod:`demcg.compat`.
+        out:
+            a running sum from :meth:`accumulator`: this snapshot's sums are *added* to it (no new
+            accumulator to allocate and zero per snapshot; used for time averages) and the returned
+            :class:`Sums` views its total.
         """
         avg = self._check(snapshot, kernel)
         mode = effective_contact_mode(kernel, contacts)
@@ -282,7 +307,9 @@ class UniformGrid(MeshBase):
         sa = max(cands, key=lambda k: self.shape3[k]) if cands else 0
         # one accumulator per channel group (particles, pair contacts, walls), allocated only when an item
         # writes into it: contiguous cells of the group's own channels (less memory, better cache use)
-        accs: dict[int, np.ndarray] = {}
+        if out is not None and out.shape3 != self.shape3:
+            raise ParameterError(f"the accumulator is for a grid of shape {out.shape3}, not {self.shape3}")
+        accs: dict[int, np.ndarray] = out.groups if out is not None else {}
 
         def group_acc(ch0: int) -> tuple[np.ndarray, int]:
             g0, g1 = _group(ch0)

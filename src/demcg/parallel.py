@@ -279,27 +279,41 @@ def _metadata(snap: Snapshot) -> dict[str, Any]:
 
 def _accumulate(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, contacts: str, sign: str,
                 names: Sequence[str] | None, on_snapshot: Callable[[float], None] | None = None,
-                ) -> tuple[TimeAverager | None, dict[str, Any]]:
+                exclude_fixed: bool = False) -> tuple[TimeAverager | None, dict[str, Any]]:
     """The serial loop: deposit each snapshot and add it to a :class:`TimeAverager`, in order."""
     avg: TimeAverager | None = None
     meta: dict[str, Any] = {}
+    # without standard errors a UniformGrid deposits every snapshot into one running sum (no accumulator
+    # to allocate, zero and add per snapshot)
+    grid = mesh if isinstance(mesh, _UniformGrid) and names is not None and len(names) == 0 else None
+    running = grid.accumulator() if grid is not None else None
+    times: list[float | None] = []
     for snap in snapshots:
         if not isinstance(snap, Snapshot):
             raise ParameterError(f"the series holds a {type(snap).__name__}, not a Snapshot")
         if avg is None:
             meta = _metadata(snap)  # keep no reference to the snapshot itself (bounded memory)
+            meta["fixed_particles"] = "boundary (excluded)" if exclude_fixed else "particles"
             avg = TimeAverager(mesh.n_cells, dim=snap.dim, empty_axis=snap.empty_axis, sign=sign, names=names)
-        avg.add(mesh.deposit(snap, kernel, contacts=contacts), snap.time, dim=snap.dim)
+        if grid is not None and running is not None:
+            if snap.dim != avg.dim:
+                raise ParameterError(f"cannot average a {snap.dim}-D snapshot with {avg.dim}-D ones")
+            grid.deposit(snap, kernel, contacts=contacts, out=running, exclude_fixed=exclude_fixed)
+            times.append(snap.time)
+        else:
+            avg.add(_mesh_deposit(mesh, snap, kernel, contacts, exclude_fixed), snap.time, dim=snap.dim)
         t = float(snap.time)
         del snap
         if on_snapshot is not None:
             on_snapshot(t)
+    if running is not None and avg is not None:
+        avg.add_total(running.sums(), times)
     return avg, meta
 
 
 def _chunk_task(source: SnapshotSeries | list[Snapshot], times: list[float] | None, mesh: MeshBase, kernel: Any,
                 contacts: str, sign: str, names: Sequence[str] | None, numba_threads: int | None,
-                ) -> tuple[TimeAverager | None, dict[str, Any]] | _Failure:
+                exclude_fixed: bool = False) -> tuple[TimeAverager | None, dict[str, Any]] | _Failure:
     """Dask task: the partial average of a run of consecutive snapshots (read here when ``times``)."""
     try:
         _set_numba_threads(numba_threads)
@@ -310,7 +324,7 @@ def _chunk_task(source: SnapshotSeries | list[Snapshot], times: list[float] | No
                                                             **source.options)
         else:
             snaps = source
-        return _accumulate(snaps, mesh, kernel, contacts, sign, names)
+        return _accumulate(snaps, mesh, kernel, contacts, sign, names, exclude_fixed=exclude_fixed)
     except DemcgError as exc:
         return _Failure.of(exc)
 
@@ -357,7 +371,8 @@ def prefetched(snapshots: Iterable[Snapshot]) -> Iterator[Snapshot]:
 # ----------------------------------------------------------------------------------- time averages
 def _dask_average(client: Any, snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, contacts: str,
                   sign: str, names: Sequence[str] | None, chunk: int | None, max_in_flight: int | None,
-                  on_snapshot: Callable[[float], None] | None) -> tuple[TimeAverager | None, dict[str, Any]]:
+                  on_snapshot: Callable[[float], None] | None,
+                  exclude_fixed: bool = False) -> tuple[TimeAverager | None, dict[str, Any]]:
     threads = _n_threads(client)
     limit = max(1, int(max_in_flight or 2 * threads))
     series = _as_series(snapshots)
@@ -367,7 +382,7 @@ def _dask_average(client: Any, snapshots: Iterable[Snapshot], mesh: MeshBase, ke
         chunk = max(1, math.ceil(n_total / (2 * threads))) if n_total else 4
     chunk = max(1, int(chunk))
     [mesh_f] = client.scatter([mesh], broadcast=True, hash=False)
-    args = (mesh_f, kernel, contacts, sign, None if names is None else tuple(names), 1)
+    args = (mesh_f, kernel, contacts, sign, None if names is None else tuple(names), 1, exclude_fixed)
 
     def submit_all() -> Iterator[tuple[Any, int]]:
         if series is not None and remote_read:
@@ -423,7 +438,8 @@ def _dask_average(client: Any, snapshots: Iterable[Snapshot], mesh: MeshBase, ke
 def time_average(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, *, contacts: str = "line",
                  sign: str = "tension", names: Sequence[str] | None = None, scheduler: Any = None,
                  prefetch: bool | None = None, chunk: int | None = None, max_in_flight: int | None = None,
-                 on_snapshot: Callable[[float], None] | None = None) -> tuple[TimeAverager, dict[str, Any]]:
+                 on_snapshot: Callable[[float], None] | None = None,
+                 exclude_fixed: bool = False) -> tuple[TimeAverager, dict[str, Any]]:
     """The :class:`TimeAverager` of a series of snapshots and the first snapshot's metadata.
 
     Parameters
@@ -433,6 +449,8 @@ def time_average(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, *, 
         lets Dask workers read the files themselves.
     mesh, kernel, contacts, sign, names:
         As for :func:`demcg.api.coarse_grain` (``names``: the fields with standard errors).
+    exclude_fixed:
+        Fixed particles as a boundary (``UniformGrid.deposit(..., exclude_fixed=True)``; uniform grids only).
     scheduler:
         See the module doc.
     prefetch:
@@ -452,11 +470,11 @@ def time_average(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, *, 
         if prefetch is None:
             prefetch = not isinstance(snapshots, list | tuple)
         src = prefetched(snapshots) if prefetch else snapshots
-        avg, meta = _accumulate(src, mesh, kernel, contacts, sign, names, on_snapshot)
+        avg, meta = _accumulate(src, mesh, kernel, contacts, sign, names, on_snapshot, exclude_fixed)
     else:
         with open_scheduler(scheduler) as client:
             avg, meta = _dask_average(client, snapshots, mesh, kernel, contacts, sign, names, chunk, max_in_flight,
-                                      on_snapshot)
+                                      on_snapshot, exclude_fixed)
     if avg is None:
         raise ParameterError("no snapshots to coarse-grain (the series is empty)")
     return avg, meta
@@ -570,12 +588,12 @@ def _block_edges(grid: Any, snap: Snapshot, axis: int, n_blocks: int, min_cells:
 
 
 def _deposit_block(sub: Any, snap: Snapshot, kernel: Any, contacts: str,
-                   numba_threads: int | None) -> Sums | _Failure:
+                   numba_threads: int | None, exclude_fixed: bool = False) -> Sums | _Failure:
     try:
         _set_numba_threads(numba_threads)
         if snap.particles.n == 0:
             return Sums.zeros(sub.n_cells)
-        return _contiguous(sub.deposit(snap, kernel, contacts=contacts))
+        return _contiguous(_mesh_deposit(sub, snap, kernel, contacts, exclude_fixed))
     except DemcgError as exc:
         return _Failure.of(exc)
 
@@ -596,7 +614,7 @@ def _merge_blocks(grid: Any, axis: int, edges: Sequence[int], parts: Sequence[Su
 
 
 def deposit_blocks(grid: Any, snap: Snapshot, kernel: Any, contacts: str = "line", scheduler: Any = None,
-                   n_blocks: int | None = None, axis: int | None = None) -> Sums:
+                   n_blocks: int | None = None, axis: int | None = None, exclude_fixed: bool = False) -> Sums:
     """Deposit one snapshot on a :class:`~demcg.grid.UniformGrid` as independent spatial blocks.
 
     Parameters
@@ -640,12 +658,12 @@ def deposit_blocks(grid: Any, snap: Snapshot, kernel: Any, contacts: str = "line
             b1 = float(grid.lower[ax] + i1 * h)
             jobs.append((sub, split_snapshot(snap, ax, b0, b1, halo)))
         if client is None:
-            parts = [_unwrap_sums(_deposit_block(sub, s, kernel, contacts, None)) for sub, s in jobs]
+            parts = [_unwrap_sums(_deposit_block(sub, s, kernel, contacts, None, exclude_fixed)) for sub, s in jobs]
         else:
             futs = []
             for sub, s in jobs:
                 [sf] = client.scatter([s], hash=False)
-                futs.append(client.submit(_deposit_block, sub, sf, kernel, contacts, 1, pure=False))
+                futs.append(client.submit(_deposit_block, sub, sf, kernel, contacts, 1, exclude_fixed, pure=False))
             del jobs
             parts = [_unwrap_sums(f.result()) for f in futs]
     return _merge_blocks(grid, ax, edges, parts)
@@ -670,8 +688,17 @@ class _BlockGrid(_UniformGrid):
             return avg[0], avg[1], avg[2]
 
 
-def deposit(mesh: MeshBase, snap: Snapshot, kernel: Any, contacts: str = "line", scheduler: Any = None) -> Sums:
+def _mesh_deposit(mesh: MeshBase, snap: Snapshot, kernel: Any, contacts: str, exclude_fixed: bool) -> Sums:
+    if exclude_fixed:
+        if not isinstance(mesh, _UniformGrid):
+            raise ParameterError(f"exclude_fixed needs a UniformGrid, not a {type(mesh).__name__}")
+        return mesh.deposit(snap, kernel, contacts=contacts, exclude_fixed=True)
+    return mesh.deposit(snap, kernel, contacts=contacts)
+
+
+def deposit(mesh: MeshBase, snap: Snapshot, kernel: Any, contacts: str = "line", scheduler: Any = None,
+            exclude_fixed: bool = False) -> Sums:
     """One snapshot's sums: block-split on a UniformGrid with a Dask scheduler, else ``mesh.deposit``."""
     if is_serial(scheduler) or not isinstance(mesh, _UniformGrid):
-        return mesh.deposit(snap, kernel, contacts=contacts)
-    return deposit_blocks(mesh, snap, kernel, contacts=contacts, scheduler=scheduler)
+        return _mesh_deposit(mesh, snap, kernel, contacts, exclude_fixed)
+    return deposit_blocks(mesh, snap, kernel, contacts=contacts, scheduler=scheduler, exclude_fixed=exclude_fixed)

@@ -234,7 +234,8 @@ def remove_stale_temporaries(output: Path) -> list[Path]:
     return removed
 
 
-def existing_output(stem: Path, n_cells: int, kernel: Any, contacts: str, sign: str, time: float) -> Path | None:
+def existing_output(stem: Path, n_cells: int, kernel: Any, contacts: str, sign: str, time: float,
+                    fixed: str | None = None) -> Path | None:
     """The complete output of an earlier run for this time (``stem`` + any VTK suffix), else ``None``.
 
     Atomic writes guarantee that a file under its final name is complete; it is still read back, and it
@@ -268,6 +269,8 @@ def existing_output(stem: Path, n_cells: int, kernel: Any, contacts: str, sign: 
         return str(np.asarray(fd[key]).reshape(-1)[0]) if key in fd.keys() else None
 
     want = {"kernel": str(kernel_metadata(kernel).get("kernel")), "contacts": contacts, "sign_convention": sign}
+    if fixed is not None and text("fixed_particles") is not None:
+        want["fixed_particles"] = fixed
     got = {k: text(k) for k in want}
     if ds.n_cells != n_cells and ds.n_points != n_cells:
         why = f"has {ds.n_cells} cells, this run's mesh {n_cells}"
@@ -290,6 +293,8 @@ _RESUME_HELP = ("Continue an interrupted series: keep the per-time files already
                 "(complete, same mesh/kernel/contacts/sign), compute only the missing times.")
 _NO_SE_HELP = ("Time averages without standard errors (no per-snapshot derivation of the fields: faster, "
                "as MercuryCG's -timeaverage).")
+_FIXED_HELP = ("Fixed particles (e.g. a MercuryDPM rough base) as a boundary, as MercuryCG: out of the particle "
+               "fields, their contacts count as wall contacts (uniform grids only).")
 _WIDTH_HELP = ("Kernel width in metres (Gaussian standard deviation; Lucy/linear/top-hat radius), "
                "or in mean particle diameters: 1d, 2.5d.")
 
@@ -318,6 +323,7 @@ def fields_command(
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     resume: bool = typer.Option(False, "--resume", help=_RESUME_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
+    exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
 ) -> None:
     """Coarse-grain a DEM case into VTK fields: one file per time plus a .pvd, or one time average.
 
@@ -357,7 +363,8 @@ def fields_command(
         target = vtk_mesh(mesh)
     else:
         target = openfoam_mesh(case)
-    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se}
+    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
+                          "exclude_fixed": exclude_fixed}
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
         _fields_output(series, target, kern, output, time_average, quiet, kw, resume)
 
@@ -386,7 +393,8 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
     for snap in series:
         if resume:
             done = existing_output(output / f"fields_{_time_label(snap.time)}", target.n_cells, kern,
-                                   _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time)
+                                   _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time,
+                                   "boundary (excluded)" if kw.get("exclude_fixed") else "particles")
             if done is not None:
                 paths.append(done)
                 tlist.append(snap.time)
@@ -418,6 +426,7 @@ def profile_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
+    exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
 
@@ -448,7 +457,8 @@ def profile_command(
     counts[ax] = bins
     others = tuple(a for k, a in enumerate(AXES) if k != ax)
     target = uniform_grid(first, lo, hi, (counts[0], counts[1], counts[2]), others)
-    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se}
+    kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
+                          "exclude_fixed": exclude_fixed}
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
         if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
             f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)
