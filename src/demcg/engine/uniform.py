@@ -389,12 +389,8 @@ def _point_gauss3(y0: float, y1: float, y2: float, v: np.ndarray, accf: np.ndarr
                 if rxy + uz[cidx] < c2:
                     wgt = fa * gz[cidx]
                     ub = np.uint64(base)
-                    if kv == 26:
-                        for q in range(26):
-                            accf[ub + np.uint64(q)] += wgt * v[q]
-                    else:
-                        for q in range(kv):
-                            accf[ub + np.uint64(q)] += wgt * v[q]
+                    for q in range(kv):
+                        accf[ub + np.uint64(q)] += wgt * v[q]
                 base += nch
 
 
