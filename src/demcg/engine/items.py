@@ -1,8 +1,9 @@
 """Turn a snapshot into deposit items: weighted points and weighted segments (numpy, no mesh).
 
-Channel layout of the accumulator shared by all meshes (``CHANNELS``): every sum of
-:class:`~demcg.engine.sums.Sums` occupies a contiguous range of channels, and :func:`sums_from_acc`
-turns a (C, N_CHANNELS) accumulator into a :class:`Sums` (views, no copy).
+Channel layout shared by all meshes (``CHANNELS``): every sum of :class:`~demcg.engine.sums.Sums`
+occupies a contiguous range of channels, grouped by the items that write them (``CHANNEL_GROUPS``:
+particles, pair contacts, walls). :func:`sums_from_groups` turns per-group accumulators into a
+:class:`Sums` and :func:`sums_from_acc` a single (C, N_CHANNELS) one (views, no copy).
 """
 
 from __future__ import annotations
@@ -35,16 +36,7 @@ CONTACT_MODES = ("line", "contact_point", "particles")
 
 def sums_from_acc(acc: FloatArray) -> Sums:
     """A :class:`Sums` viewing a (C, N_CHANNELS) accumulator (no copy)."""
-    out = {}
-    for name, (c0, nc) in CHANNELS.items():
-        v = acc[:, c0:c0 + nc]
-        if nc == 1:
-            out[name] = v[:, 0]
-        elif nc == 9:
-            out[name] = v.reshape(acc.shape[0], 3, 3)
-        else:
-            out[name] = v
-    return Sums(**out)
+    return sums_from_groups({g0: acc[:, g0:g1] for g0, g1 in CHANNEL_GROUPS}, acc.shape[0])
 
 
 def sums_from_groups(accs: dict[int, FloatArray], n_cells: int) -> Sums:
