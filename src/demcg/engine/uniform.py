@@ -864,77 +864,42 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
                     fxy[q] = gw[q] * tab[0, ia, q] * tab[1, jb, q]
             txy = dx * nx + dy * ny
             rxy = dx * dx + dy * dy
-            # advance the z recurrence from kb to k0 (restarting directly if the column is long)
+            # advance the z recurrence from kb to k0 (a long way: restart it at k0 instead)
             m0 = k0 - kb
-            if m0 >= 16:
-                dzr = gz0 + (k0 + 0.5) * hz
-                dnr = txy + dzr * nz
-                eq = math.exp(-(dx * dx + dy * dy + dzr * dzr - dnr * dnr) * inv2w2)
-                rq = math.exp(-(2.0 * hz * (dzr - nz * dnr) + aq) * inv2w2)
-            else:
+            if m0 < 16:
                 for _ in range(m0):
                     eq *= rq
                     rq *= qq
-            if kA > kB:  # no interior run: the whole column in closed form
-                kA = k1 + 1
-                kB = k1
-            # [k0, kA): closed form; [kA, kB]: quadrature; (kB, k1]: closed form
             base = i * sx + j * sy + k0 * nch + ch0
-            for kk in range(k0, kA):
-                if kk > k0 and ((kk - k0) & 15) == 0:  # restart the recurrence (bounds the error growth)
+            for kk in range(k0, k1 + 1):
+                if ((kk - k0) & 15) == 0 and (kk > k0 or m0 >= 16):  # restart (bounds the error growth)
                     dzr = gz0 + (kk + 0.5) * hz
                     dnr = txy + dzr * nz
-                    eq = math.exp(-(dx * dx + dy * dy + dzr * dzr - dnr * dnr) * inv2w2)
+                    eq = math.exp(-(rxy + dzr * dzr - dnr * dnr) * inv2w2)
                     rq = math.exp(-(2.0 * hz * (dzr - nz * dnr) + aq) * inv2w2)
                 ecur = eq
                 eq *= rq
                 rq *= qq
-                dz = gz0 + (kk + 0.5) * hz
-                dn = txy + dz * nz
-                q2 = max(rxy + dz * dz - dn * dn, 0.0)
-                if q2 < c2:
+                if kA <= kk <= kB:  # the whole segment inside the cutoff sphere: quadrature
+                    kc = kk - kb
+                    wgt = 0.0
+                    for q in range(nq):
+                        wgt += fxy[q] * tab[2, kc, q]
+                else:  # clipped by the cutoff sphere: closed form
+                    dz = gz0 + (kk + 0.5) * hz
+                    dn = txy + dz * nz
+                    q2 = max(rxy + dz * dz - dn * dn, 0.0)
+                    if q2 >= c2:
+                        base += nch
+                        continue
                     hh = math.sqrt(c2 - q2)
                     u_hi = min(L - dn, hh)
                     u_lo = max(-dn, -hh)
-                    if u_hi > u_lo:
-                        wgt = pref * ecur * (kf.erf_fast(u_hi * ws2i, etab) - kf.erf_fast(u_lo * ws2i, etab))
-                        _add9(accf, base, wgt, v0, v1, v2, v3, v4, v5, v6, v7, v8)
-                base += nch
-            for kk in range(kA, kB + 1):
-                if kk > k0 and ((kk - k0) & 15) == 0:  # restart the recurrence (bounds the error growth)
-                    dzr = gz0 + (kk + 0.5) * hz
-                    dnr = txy + dzr * nz
-                    eq = math.exp(-(dx * dx + dy * dy + dzr * dzr - dnr * dnr) * inv2w2)
-                    rq = math.exp(-(2.0 * hz * (dzr - nz * dnr) + aq) * inv2w2)
-                eq *= rq
-                rq *= qq
-                kc = kk - kb
-                wgt = 0.0
-                for q in range(nq):
-                    wgt += fxy[q] * tab[2, kc, q]
+                    if u_hi <= u_lo:
+                        base += nch
+                        continue
+                    wgt = pref * ecur * (kf.erf_fast(u_hi * ws2i, etab) - kf.erf_fast(u_lo * ws2i, etab))
                 _add9(accf, base, wgt, v0, v1, v2, v3, v4, v5, v6, v7, v8)
-                base += nch
-            if kB >= k1:
-                continue
-            for kk in range(kB + 1, k1 + 1):
-                if kk > k0 and ((kk - k0) & 15) == 0:  # restart the recurrence (bounds the error growth)
-                    dzr = gz0 + (kk + 0.5) * hz
-                    dnr = txy + dzr * nz
-                    eq = math.exp(-(dx * dx + dy * dy + dzr * dzr - dnr * dnr) * inv2w2)
-                    rq = math.exp(-(2.0 * hz * (dzr - nz * dnr) + aq) * inv2w2)
-                ecur = eq
-                eq *= rq
-                rq *= qq
-                dz = gz0 + (kk + 0.5) * hz
-                dn = txy + dz * nz
-                q2 = max(rxy + dz * dz - dn * dn, 0.0)
-                if q2 < c2:
-                    hh = math.sqrt(c2 - q2)
-                    u_hi = min(L - dn, hh)
-                    u_lo = max(-dn, -hh)
-                    if u_hi > u_lo:
-                        wgt = pref * ecur * (kf.erf_fast(u_hi * ws2i, etab) - kf.erf_fast(u_lo * ws2i, etab))
-                        _add9(accf, base, wgt, v0, v1, v2, v3, v4, v5, v6, v7, v8)
                 base += nch
 
 
