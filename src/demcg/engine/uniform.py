@@ -735,15 +735,18 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
 def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarray, nch: int, ch0: int,
                       glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, p: np.ndarray, inv_vavg: float,
                       tab: np.ndarray, fxy: np.ndarray, gw: np.ndarray, etab: np.ndarray, ibuf: np.ndarray) -> None:
-    """:func:`_seg_gauss_point` on a grid with all three axes resolved, with fewer exponentials.
+    """Point-mode truncated-Gaussian line integral of one segment a -> a + e on a 3-D grid (9 values ``v``).
 
-    The same cells and the same formulas (Gauss-Legendre sums of per-axis Gaussian factors where the
-    whole segment is inside the cutoff sphere, the exact closed form elsewhere), but every
-    ``exp(-u^2 / 2w^2)`` on a line of equally spaced cells comes from a two-term recurrence (the
-    exponent is quadratic in the cell index): per-axis quadrature tables cost 2 exp per (axis, node)
-    instead of one per entry, and ``exp(-q^2 / 2w^2)`` (q the distance to the segment's line) needs 3 exp
-    per x-row of cells instead of 2 per column. Recurrences are restarted every 16 steps (relative error
-    below ~1e-13).
+    Along each grid column the cells whose centre lies within the cutoff of both segment ends (the whole
+    segment inside the kernel support: an interval of the column, found in closed form from a sphere
+    shrunk by 1e-10 c^2, so rounding can only send a cell to the exact branch) get a Gauss-Legendre sum
+    over ``nq = 6 + ceil(2 L / w)`` nodes of products of per-axis Gaussian factors (``tab[k, i, q]``,
+    built once per segment; measured error < 5e-15 of the line integral's maximum for L / w <= 12). The
+    other cells (segment clipped by the cutoff sphere, or L / w > 12) use the exact closed form with two
+    tabulated erf. Every ``exp(-u^2 / 2w^2)`` on a line of equally spaced cells comes from a two-term
+    recurrence (the exponent is quadratic in the cell index): 2 exp per (axis, node) for the tables and
+    3 per x-row of cells for ``exp(-q^2 / 2w^2)`` (q the distance to the segment's line), restarted
+    every 16 steps (relative error below ~1e-13).
     """
     c = p[2]
     w = p[3]
@@ -770,7 +773,7 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
     use_q = lam <= 12.0
     nq = 0
     if use_q:
-        nq = min(32, 7 + int(math.ceil(2.0 * lam)))
+        nq = min(32, 6 + int(math.ceil(2.0 * lam)))
         xs = kf.GL_X[nq - 1]
         wq = kf.GL_W[nq - 1]
         for q in range(nq):
