@@ -174,6 +174,30 @@ def expand_images(cmin: np.ndarray, cmax: np.ndarray, reach: float, glo: np.ndar
 
 
 @njit(cache=True)
+def _schedule(cmin: np.ndarray, cmax: np.ndarray, reach: float, span: float, glo: np.ndarray, gh: np.ndarray,
+              gn: np.ndarray, res: np.ndarray, per: np.ndarray, period: np.ndarray, slab_axis: int,
+              slab_w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int, int]:
+    """The images of items with bounding boxes cmin..cmax, sorted into blocks (see the module doc).
+
+    ``reach`` is the kernel's reach beyond the box, ``span`` bounds a footprint's extent [m]. Returns
+    ``item``, ``shift`` (as :func:`expand_images`), ``order`` (images sorted by block, then cell), the
+    first sorted position of each block ``start`` (nb1 * nb2 + 1,), the block counts ``nb1``, ``nb2``
+    along the two blocking axes and ``maxc``, the most cells a footprint spans along any axis (+ margin).
+    """
+    ax2, w2 = _second_axis(gn, res, slab_axis, span, gh)
+    item, shift, slab = expand_images(cmin, cmax, reach, glo, gh, gn, res, per, period, slab_axis, slab_w, ax2, w2)
+    order = np.argsort(slab)
+    nb1 = gn[slab_axis] // slab_w + 1
+    nb2 = gn[ax2] // w2 + 1 if ax2 >= 0 else 1
+    ncell = gn[0] * gn[1] * gn[2]
+    start = np.searchsorted(slab[order], np.arange(nb1 * nb2 + 1) * ncell)
+    maxc = 1
+    for k in range(3):
+        maxc = max(maxc, int(math.ceil(span / gh[k])) + 3)
+    return item, shift, order, start, nb1, nb2, maxc
+
+
+@njit(cache=True)
 def _mercury_axis_range(lo_coord: float, hi_coord: float, c: float, glo: float, gh: float,
                         n: int) -> tuple[int, int]:
     """Cells [i0, i1] MercuryCG visits for a contact spanning [lo_coord, hi_coord] along one axis.
@@ -408,16 +432,8 @@ def _deposit_points(pos: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray
                     p: np.ndarray, D: int, inv_vavg: float, method: int, slab_axis: int, slab_w: int,
                     nbins: int) -> None:
     c = p[2]
-    ax2, w2 = _second_axis(gn, res, slab_axis, 2.0 * c, gh)
-    item, shift, slab = expand_images(pos, pos, c, glo, gh, gn, res, per, period, slab_axis, slab_w, ax2, w2)
-    order = np.argsort(slab)
-    nb1 = gn[slab_axis] // slab_w + 1
-    nb2 = gn[ax2] // w2 + 1 if ax2 >= 0 else 1
-    ncell = gn[0] * gn[1] * gn[2]
-    start = np.searchsorted(slab[order], np.arange(nb1 * nb2 + 1) * ncell)
-    maxc = 1
-    for k in range(3):
-        maxc = max(maxc, int(math.ceil(2.0 * c / gh[k])) + 3)
+    item, shift, order, start, nb1, nb2, maxc = _schedule(pos, pos, c, 2.0 * c, glo, gh, gn, res, per, period,
+                                                          slab_axis, slab_w)
     accf = acc.reshape(-1)
     nch = acc.shape[3]
     fast3 = method == M_POINT_GAUSS and D == 3
@@ -932,16 +948,8 @@ def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int
     for i in range(m):
         for k in range(3):
             maxe = max(maxe, abs(e0[i, k]))
-    ax2, w2 = _second_axis(gn, res, slab_axis, 2.0 * c + maxe, gh)
-    item, shift, slab = expand_images(cmin, cmax, c, glo, gh, gn, res, per, period, slab_axis, slab_w, ax2, w2)
-    order = np.argsort(slab)
-    nb1 = gn[slab_axis] // slab_w + 1
-    nb2 = gn[ax2] // w2 + 1 if ax2 >= 0 else 1
-    ncell = gn[0] * gn[1] * gn[2]
-    start = np.searchsorted(slab[order], np.arange(nb1 * nb2 + 1) * ncell)
-    maxc = 1
-    for k in range(3):
-        maxc = max(maxc, int(math.ceil((2.0 * c + maxe) / gh[k])) + 3)
+    item, shift, order, start, nb1, nb2, maxc = _schedule(cmin, cmax, c, 2.0 * c + maxe, glo, gh, gn, res, per,
+                                                          period, slab_axis, slab_w)
     # fast path: point-mode Gaussian (own formula), 9 values per segment
     fast_gauss = (method == M_POINT_RADIAL and int(p[0]) == kf.KIND_GAUSS and p[4] == 0.0 and D > 0
                   and vals.shape[1] == 9)
