@@ -220,6 +220,24 @@ def _mercury_axis_range(lo_coord: float, hi_coord: float, c: float, glo: float, 
 
 
 # ----------------------------------------------------------------------------------------- points
+@njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _column_range(dx: float, dy: float, ex: float, ey: float, c2: float, zlo: float, zhi: float, gz: float,
+                  hz: float, k0: int, k1: int) -> tuple[int, int]:
+    """Cells [k0, k1] of the z-column at (dx, dy) from a segment's start that may lie within the cutoff
+    (c^2 = ``c2``) of the segment (its x-y projection (ex, ey), z extent [zlo, zhi]); k1 < k0 if none."""
+    exy2 = ex * ex + ey * ey
+    t = min(max((dx * ex + dy * ey) / exy2, 0.0), 1.0) if exy2 > 0.0 else 0.0
+    qx = dx - t * ex
+    qy = dy - t * ey
+    dxy2 = qx * qx + qy * qy
+    if dxy2 >= c2:
+        return k0, k0 - 1
+    rz = math.sqrt(c2 - dxy2)
+    ihz = 1.0 / hz
+    return (max(k0, int(math.floor((zlo - rz - gz) * ihz - 0.5))),
+            min(k1, int(math.floor((zhi + rz - gz) * ihz - 0.5)) + 1))
+
+
 @njit(cache=True, inline="always", fastmath=True)
 def _add(cell: np.ndarray, v: np.ndarray, ch0: int, kv: int, wgt: float) -> None:
     for q in range(kv):
@@ -579,7 +597,6 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
     c2 = c * c
     cc = p[2]  # the kernel's own cutoff (c may be enlarged for MercuryCG's formula)
     L2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
-    exy2 = e[0] * e[0] + e[1] * e[1]
     if L2 <= 1e-24 * cc * cc:
         inline_gauss = False
     L = math.sqrt(L2)
@@ -595,19 +612,9 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
             k0 = ibuf[2, 0]
             k1 = ibuf[2, 1]
             if res[2] and not merc:
-                # squared distance of the column to the x-y projection of the segment
-                if exy2 > 0.0:
-                    t = min(max((dx * e[0] + dy * e[1]) / exy2, 0.0), 1.0)
-                else:
-                    t = 0.0
-                qx = dx - t * e[0]
-                qy = dy - t * e[1]
-                dxy2 = qx * qx + qy * qy
-                if dxy2 >= c2:
+                k0, k1 = _column_range(dx, dy, e[0], e[1], c2, zlo, zhi, glo[2], gh[2], k0, k1)
+                if k1 < k0:
                     continue
-                rz = math.sqrt(c2 - dxy2)
-                k0 = max(k0, int(math.floor((zlo - rz - glo[2]) / gh[2] - 0.5)))
-                k1 = min(k1, int(math.floor((zhi + rz - glo[2]) / gh[2] - 0.5)) + 1)
             for kk in range(k0, k1 + 1):
                 dz = (glo[2] + (kk + 0.5) * gh[2] - a[2]) if res[2] else 0.0
                 if inline_gauss:
@@ -686,7 +693,6 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
     A = p[6 + D] * inv_vavg
     pref = A * w * kf.SQRT_PI_2 / L
     v0, v1, v2, v3, v4, v5, v6, v7, v8 = v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]
-    exy2 = ex * ex + ey * ey
     zlo = min(a[2], a[2] + ez)
     zhi = max(a[2], a[2] + ez)
     gz0 = glo[2] - a[2]
@@ -702,18 +708,9 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
             k0 = i0[2]
             k1 = i1[2]
             if res[2]:
-                if exy2 > 0.0:
-                    t = min(max((dx * ex + dy * ey) / exy2, 0.0), 1.0)
-                else:
-                    t = 0.0
-                qx = dx - t * ex
-                qy = dy - t * ey
-                dxy2 = qx * qx + qy * qy
-                if dxy2 >= c2:
+                k0, k1 = _column_range(dx, dy, ex, ey, c2, zlo, zhi, glo[2], hz, k0, k1)
+                if k1 < k0:
                     continue
-                rz = math.sqrt(c2 - dxy2)
-                k0 = max(k0, int(math.floor((zlo - rz - glo[2]) / hz - 0.5)))
-                k1 = min(k1, int(math.floor((zhi + rz - glo[2]) / hz - 0.5)) + 1)
             rxy = dx * dx + dy * dy
             txy = dx * nx + dy * ny
             base = i * sx + j * sy + k0 * nch + ch0
@@ -811,7 +808,6 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
                     t *= r
                     r *= qk
     v0, v1, v2, v3, v4, v5, v6, v7, v8 = v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]
-    exy2 = ex * ex + ey * ey
     zlo = min(a[2], a[2] + ez)
     zhi = max(a[2], a[2] + ez)
     gz0 = glo[2] - a[2]
@@ -819,7 +815,6 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
     hz = gh[2]
     kb = i0[2]
     ihz = 1.0 / hz
-    iexy2 = 1.0 / exy2 if exy2 > 0.0 else 0.0
     c2in = c2 * (1.0 - 1e-10)
     dzb = gz0 + (kb + 0.5) * hz
     aq = hz * hz * (1.0 - nz * nz)  # q2 = q2_b + bq m + aq m^2 along a column from kb
@@ -849,18 +844,7 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
             sj *= sig
             Rj *= rho
             jb = j - i0[1]
-            if exy2 > 0.0:
-                t = min(max((dx * ex + dy * ey) * iexy2, 0.0), 1.0)
-            else:
-                t = 0.0
-            qx = dx - t * ex
-            qy = dy - t * ey
-            dxy2 = qx * qx + qy * qy
-            if dxy2 >= c2:
-                continue
-            rz = math.sqrt(c2 - dxy2)
-            k0 = max(kb, int(math.floor((zlo - rz - glo[2]) * ihz - 0.5)))
-            k1 = min(i1[2], int(math.floor((zhi + rz - glo[2]) * ihz - 0.5)) + 1)
+            k0, k1 = _column_range(dx, dy, ex, ey, c2, zlo, zhi, glo[2], hz, kb, i1[2])
             if k1 < k0:
                 continue
             kA = 0
