@@ -220,6 +220,27 @@ def _mercury_axis_range(lo_coord: float, hi_coord: float, c: float, glo: float, 
 
 
 # ----------------------------------------------------------------------------------------- points
+_ALL3 = np.ones(3, dtype=np.bool_)
+
+
+@njit(cache=True, inline="always")
+def _segment_box(a: np.ndarray, e: np.ndarray, c: float, glo: np.ndarray, gh: np.ndarray, gn: np.ndarray,
+                 res: np.ndarray, ibuf: np.ndarray) -> bool:
+    """Cell ranges ``ibuf[k] = (first, last)`` within ``c`` of the segment a -> a + e along each resolved
+    axis (0, 0 along averaged ones); False if the segment's footprint misses the grid."""
+    for k in range(3):
+        if res[k]:
+            j0, j1 = _axis_range(min(a[k], a[k] + e[k]), max(a[k], a[k] + e[k]), c, glo[k], gh[k], gn[k])
+            if j1 < j0:
+                return False
+            ibuf[k, 0] = j0
+            ibuf[k, 1] = j1
+        else:
+            ibuf[k, 0] = 0
+            ibuf[k, 1] = 0
+    return True
+
+
 @njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _column_range(dx: float, dy: float, ex: float, ey: float, c2: float, zlo: float, zhi: float, gz: float,
                   hz: float, k0: int, k1: int) -> tuple[int, int]:
@@ -672,18 +693,8 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
     c2 = c * c
     i0 = ibuf[:, 0]  # views of a per-thread buffer: no allocation per item
     i1 = ibuf[:, 1]
-    for k in range(3):
-        if res[k]:
-            lo_ = min(a[k], a[k] + e[k])
-            hi_ = max(a[k], a[k] + e[k])
-            j0, j1 = _axis_range(lo_, hi_, c, glo[k], gh[k], gn[k])
-            if j1 < j0:
-                return
-            i0[k] = j0
-            i1[k] = j1
-        else:
-            i0[k] = 0
-            i1[k] = 0
+    if not _segment_box(a, e, c, glo, gh, gn, res, ibuf):
+        return
     ex, ey, ez = e[0], e[1], e[2]
     L2 = ex * ex + ey * ey + ez * ez
     L = math.sqrt(L2)
@@ -764,16 +775,10 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
     c = p[2]
     w = p[3]
     c2 = c * c
-    i0 = ibuf[:, 0]
+    i0 = ibuf[:, 0]  # views of a per-thread buffer: no allocation per item
     i1 = ibuf[:, 1]
-    for k in range(3):
-        lo_ = min(a[k], a[k] + e[k])
-        hi_ = max(a[k], a[k] + e[k])
-        j0, j1 = _axis_range(lo_, hi_, c, glo[k], gh[k], gn[k])
-        if j1 < j0:
-            return
-        i0[k] = j0
-        i1[k] = j1
+    if not _segment_box(a, e, c, glo, gh, gn, _ALL3, ibuf):
+        return
     ex, ey, ez = e[0], e[1], e[2]
     L2 = ex * ex + ey * ey + ez * ez
     L = math.sqrt(L2)
