@@ -18,6 +18,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from .engine.sums import Sums
@@ -27,6 +28,16 @@ from .fields import check_names, check_sign, derive
 FloatArray = NDArray[np.float64]
 
 __all__ = ["TimeAverager"]
+
+@njit(cache=True)
+def _welford(x: FloatArray, mean: FloatArray, m2: FloatArray, n: float) -> None:
+    """Welford's update with one more sample ``x`` (the n-th), in one pass and in place (no fastmath:
+    the same IEEE operations as ``d = x - mean; mean += d / n; m2 += d * (x - mean)`` in numpy)."""
+    for k in range(x.shape[0]):
+        d = x[k] - mean[k]
+        mean[k] += d / n
+        m2[k] += d * (x[k] - mean[k])
+
 
 #: fields without a standard error (booleans)
 _NO_SE = frozenset({"occupied"})
@@ -79,14 +90,12 @@ class TimeAverager:
         self.n += 1
         derived = derive(sums, self.dim, self.empty_axis, self.sign) if self.names else {}
         for name in self.names:
-            x = np.asarray(derived[name], dtype=np.float64)
+            x = np.ascontiguousarray(derived[name], dtype=np.float64)
             if self.n == 1:
-                self._mean[name] = x.copy()
-                self._m2[name] = np.zeros_like(x)
+                self._mean[name] = x.copy()  # C-contiguous, so the flat views below write through
+                self._m2[name] = np.zeros(x.shape)
                 continue
-            delta = x - self._mean[name]
-            self._mean[name] += delta / self.n
-            self._m2[name] += delta * (x - self._mean[name])
+            _welford(x.reshape(-1), self._mean[name].reshape(-1), self._m2[name].reshape(-1), float(self.n))
         if time is not None:
             self.times.append(float(time))
 
