@@ -189,7 +189,6 @@ def coarse_grain(
         raise ParameterError(f"exclude_fixed needs a UniformGrid mesh, not a {type(mesh).__name__}")
     if not callable(getattr(mesh, "deposit", None)):
         raise ParameterError(f"mesh must be a demcg mesh (UniformGrid, Mesh, OpenFOAMMesh), got {type(mesh).__name__}")
-    fixed_meta = {"fixed_particles": "boundary (excluded)" if exclude_fixed else "particles"}
     common = {"kernel": kernel, "sign": sign, "contacts": _effective_contacts(kernel, contacts),
               "variables": names}
 
@@ -201,7 +200,8 @@ def coarse_grain(
         sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, scheduler=scheduler,
                                 exclude_fixed=exclude_fixed)
         return Fields(sums, mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis,
-                      n_snapshots=1, metadata={**_metadata(snap), **fixed_meta}, **common)
+                      n_snapshots=1, metadata={**_metadata(snap), "fixed_particles": parallel.fixed_particles_label(exclude_fixed)},
+                      **common)
 
     if isinstance(snapshot_or_iterable, str | bytes) or not isinstance(snapshot_or_iterable, Iterable):
         raise ParameterError("coarse_grain takes a Snapshot or an iterable of Snapshots "
@@ -215,5 +215,4 @@ def coarse_grain(
                                           names=names if standard_errors else (), scheduler=scheduler,
                                           on_snapshot=step, exclude_fixed=exclude_fixed)
     return Fields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
-                  n_snapshots=avg.n, se=avg.standard_errors(), metadata={**meta, **fixed_meta},
-                  **common)
+                  n_snapshots=avg.n, se=avg.standard_errors(), metadata=meta, **common)

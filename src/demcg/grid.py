@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .engine import kfuncs as kf
 from .engine import uniform as eng
-from .engine.items import CHANNEL_GROUPS, effective_contact_mode, prepare_items, sums_from_groups
+from .engine.items import channel_group, effective_contact_mode, prepare_items, sums_from_groups
 from .engine.sums import Sums
 from .errors import ParameterError
 from .meshes import MeshBase
@@ -62,14 +62,6 @@ class GridAccumulator:
     def sums(self) -> Sums:
         n = int(np.prod(self.shape3))
         return sums_from_groups({g0: a.reshape(n, -1) for g0, a in self.groups.items()}, n)
-
-
-def _group(ch0: int) -> tuple[int, int]:
-    """The channel group [first, end) that holds channel ``ch0``."""
-    for g0, g1 in CHANNEL_GROUPS:
-        if g0 <= ch0 < g1:
-            return g0, g1
-    raise ValueError(f"channel {ch0} is in no group")
 
 
 def _axis_set(average: Sequence[str] | str) -> tuple[bool, bool, bool]:
@@ -309,10 +301,11 @@ class UniformGrid(MeshBase):
         # writes into it: contiguous cells of the group's own channels (less memory, better cache use)
         if out is not None and out.shape3 != self.shape3:
             raise ParameterError(f"the accumulator is for a grid of shape {out.shape3}, not {self.shape3}")
-        accs: dict[int, np.ndarray] = out.groups if out is not None else {}
+        total = out if out is not None else self.accumulator()
+        accs = total.groups
 
         def group_acc(ch0: int) -> tuple[np.ndarray, int]:
-            g0, g1 = _group(ch0)
+            g0, g1 = channel_group(ch0)
             if g0 not in accs:
                 accs[g0] = np.zeros((*self.shape3, g1 - g0))
             return accs[g0], ch0 - g0
@@ -334,7 +327,7 @@ class UniformGrid(MeshBase):
             sw = int(math.ceil((2.0 * cr + float(np.abs(e[:, sa]).max())) / gh[sa])) + 2
             eng.deposit_segments(np.ascontiguousarray(a), e, np.ascontiguousarray(vals), off, acc, glo, gh, gn,
                                  res, per, period, p, D, inv_vavg, smethod, sa, sw)
-        return sums_from_groups({g0: a.reshape(self.n_cells, -1) for g0, a in accs.items()}, self.n_cells)
+        return total.sums()
 
     def __repr__(self) -> str:
         avg = "".join(AXES[k] for k in range(3) if self.averaged[k])

@@ -273,6 +273,11 @@ def _contiguous(sums: Sums) -> Sums:
     return Sums(**{k: np.ascontiguousarray(v) for k, v in sums.as_dict().items()})
 
 
+def fixed_particles_label(exclude_fixed: bool) -> str:
+    """The ``fixed_particles`` metadata value: how fixed particles were treated."""
+    return "boundary (excluded)" if exclude_fixed else "particles"
+
+
 def _metadata(snap: Snapshot) -> dict[str, Any]:
     return {"source": snap.source, "format": snap.format}
 
@@ -293,7 +298,7 @@ def _accumulate(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, cont
             raise ParameterError(f"the series holds a {type(snap).__name__}, not a Snapshot")
         if avg is None:
             meta = _metadata(snap)  # keep no reference to the snapshot itself (bounded memory)
-            meta["fixed_particles"] = "boundary (excluded)" if exclude_fixed else "particles"
+            meta["fixed_particles"] = fixed_particles_label(exclude_fixed)
             avg = TimeAverager(mesh.n_cells, dim=snap.dim, empty_axis=snap.empty_axis, sign=sign, names=names)
         if grid is not None and running is not None:
             if snap.dim != avg.dim:

@@ -372,6 +372,7 @@ def fields_command(
 def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_average: bool, quiet: bool,
                    kw: dict[str, Any], resume: bool = False) -> None:
     from ..api import _effective_contacts, coarse_grain
+    from ..parallel import fixed_particles_label
     from ..writers.vtk import write_pvd
 
     if output.suffix.lower() == ".nc":  # one netCDF file: the average over the selected times
@@ -394,7 +395,7 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
         if resume:
             done = existing_output(output / f"fields_{_time_label(snap.time)}", target.n_cells, kern,
                                    _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time,
-                                   "boundary (excluded)" if kw.get("exclude_fixed") else "particles")
+                                   fixed_particles_label(bool(kw.get("exclude_fixed"))))
             if done is not None:
                 paths.append(done)
                 tlist.append(snap.time)

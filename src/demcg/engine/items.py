@@ -34,6 +34,14 @@ N_PARTICLE_CHANNELS = 26  # channels 0..25 come from particle items
 CONTACT_MODES = ("line", "contact_point", "particles")
 
 
+def channel_group(ch0: int) -> tuple[int, int]:
+    """The channel group [first, end) of :data:`CHANNEL_GROUPS` that holds channel ``ch0``."""
+    for g0, g1 in CHANNEL_GROUPS:
+        if g0 <= ch0 < g1:
+            return g0, g1
+    raise ValueError(f"channel {ch0} is in no group")
+
+
 def sums_from_acc(acc: FloatArray) -> Sums:
     """A :class:`Sums` viewing a (C, N_CHANNELS) accumulator (no copy)."""
     return sums_from_groups({g0: acc[:, g0:g1] for g0, g1 in CHANNEL_GROUPS}, acc.shape[0])
@@ -46,7 +54,7 @@ def sums_from_groups(accs: dict[int, FloatArray], n_cells: int) -> Sums:
     """
     out = {}
     for name, (c0, nc) in CHANNELS.items():
-        g0 = next(g for g, e in CHANNEL_GROUPS if g <= c0 < e)
+        g0 = channel_group(c0)[0]
         if g0 in accs:
             v = accs[g0][:, c0 - g0:c0 - g0 + nc]
         else:
