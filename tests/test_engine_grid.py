@@ -337,15 +337,16 @@ def test_coords_centers_and_pyvista_order():
     np.testing.assert_allclose(prof.cell_volume(), 2 * 1 * 6)
 
 
-@pytest.mark.parametrize("width,cutoff", [(0.5, 3.0), (0.7, 3.0), (0.5, 4.0)])
+@pytest.mark.parametrize("width,cutoff", [(0.5, 3.0), (0.7, 3.0), (0.6, 3.5), (0.5, 4.0)])
 def test_3d_point_gauss_segments_equal_the_closed_form(width, cutoff):
-    """The 3-D point-mode Gaussian segment path (quadrature + recurrences + tabulated erf) against the
-    kernel's own closed-form line integral, for short, typical and long branches (L/w = 0.1 .. 28)."""
+    """The 3-D point-mode Gaussian segment paths against the kernel's own closed-form line integral, for
+    very short, short, typical and long branches (L/w = 0.014 .. 28): the vectorised polynomial path
+    (cutoffs up to 3.53 w, L >= 0.05 w) and the quadrature + tabulated-erf path (the others)."""
     kernel = Gaussian(width, cutoff=cutoff)
     rng = np.random.default_rng(7)
     grid = UniformGrid([-6, -6, -6], [16, 16.5, 17], (88, 90, 92))
     X = grid.centers()
-    for length in (0.05, 0.3, 1.0, 2.5, 6.0, 0.99 * 12 * width, 14.0):
+    for length in (0.01, 0.05, 0.3, 1.0, 2.5, 6.0, 0.99 * 12 * width, 14.0):
         a = rng.uniform(4, 6, 3)
         d = rng.normal(size=3)
         b = a + length * d / np.linalg.norm(d)
@@ -457,3 +458,37 @@ def test_coarse_grain_exclude_fixed_equals_the_grid_deposit():
 
     with pytest.raises(ParameterError, match="exclude_fixed needs a UniformGrid"):
         coarse_grain(snap, Mesh(pv.ImageData(dimensions=(3, 3, 3), spacing=(2, 2, 3))), k, exclude_fixed=True)
+
+
+def test_erf_and_exp_polynomials_of_the_3d_segment_path():
+    """The branch-free erf and exp of the vectorised 3-D path against libm's: erf to 4e-15 absolute on
+    [-xmax, xmax] for the cutoffs it takes (measured 3.0e-15), exp to 6e-15 relative on the exponents it
+    meets, [-6.25, 0] (measured 5.1e-15)."""
+    from numba import njit
+
+    from demcg.engine import uniform as eng
+
+    @njit(cache=False)
+    def erf_all(x, cf, it2):
+        out = np.empty_like(x)
+        for i in range(x.size):
+            out[i] = eng._erf_poly(x[i], cf, it2)
+        return out
+
+    @njit(cache=False)
+    def exp_all(y):
+        out = np.empty_like(y)
+        for i in range(y.size):
+            out[i] = eng._exp_poly(y[i])
+        return out
+
+    for xmax in (0.3, 1.0, 3.0 / math.sqrt(2.0), eng.ERF_POLY_XMAX):
+        cf = eng.erf_poly_coeffs(xmax)
+        x = np.linspace(-xmax, xmax, 40001)
+        ref = np.array([math.erf(t) for t in x])
+        err = np.abs(erf_all(x, cf, 2.0 / xmax**2) - ref).max()
+        assert err < 4e-15, (xmax, err)
+    y = np.linspace(-eng.ERF_POLY_XMAX**2, 0.0, 40001)
+    ref = np.array([math.exp(t) for t in y])
+    err = np.abs(exp_all(y) / ref - 1.0).max()
+    assert err < 6e-15, err

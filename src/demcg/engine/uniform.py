@@ -20,10 +20,14 @@ Accumulator layout: ``acc[ix, iy, iz, channel]`` (C order over the cells, then t
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from llvmlite import ir
+from numba import get_num_threads, njit, prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from . import kfuncs as kf
 
@@ -756,10 +760,13 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarray, nch: int, ch0: int,
-                      glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, p: np.ndarray, inv_vavg: float,
-                      tab: np.ndarray, fxy: np.ndarray, gw: np.ndarray, etab: np.ndarray, ibuf: np.ndarray) -> None:
-    """Point-mode truncated-Gaussian line integral of one segment a -> a + e on a 3-D grid (9 values ``v``).
+def _seg_gauss_point3_tab(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarray, nch: int, ch0: int,
+                          glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, p: np.ndarray, inv_vavg: float,
+                          tab: np.ndarray, fxy: np.ndarray, gw: np.ndarray, etab: np.ndarray,
+                          ibuf: np.ndarray) -> None:
+    """Point-mode truncated-Gaussian line integral of one segment a -> a + e on a 3-D grid (9 values ``v``),
+    for the cases :func:`_seg_gauss_point3` leaves out (cutoffs beyond ``ERF_POLY_XMAX`` sqrt(2) w, segments
+    shorter than ``POLY_MIN_L`` w).
 
     Along each grid column the cells whose centre lies within the cutoff of both segment ends (the whole
     segment inside the kernel support: an interval of the column, found in closed form from a sphere
@@ -911,20 +918,194 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
                 base += nch
 
 
+@intrinsic
+def _fma9(typingctx, arr, base, wgt, v):  # type: ignore[no-untyped-def]
+    """``arr[base:base + 9] += wgt * v[:9]`` as two 4-wide fused multiply-adds and one scalar one (numba leaves
+    LLVM's SLP vectoriser off, so the nine scalar updates of :func:`_add9` are not combined by themselves).
+    Unchecked: ``base + 9 <= arr.size`` and ``v.size >= 9`` are the caller's (both C-contiguous float64)."""
+    sig = types.void(arr, base, wgt, v)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        aty, _, _, vty = signature.args
+        i64 = ir.IntType(64)
+        a = context.make_array(aty)(context, builder, args[0])
+        vv = context.make_array(vty)(context, builder, args[3])
+        ap = cgutils.get_item_pointer(context, builder, aty, a, [args[1]], wraparound=False, boundscheck=False)
+        vp = cgutils.get_item_pointer(context, builder, vty, vv, [i64(0)], wraparound=False, boundscheck=False)
+        d = ir.DoubleType()
+        v4 = ir.VectorType(d, 4)
+        w = args[2]
+        wv = builder.insert_element(ir.Constant(v4, None), w, ir.IntType(32)(0))
+        wv = builder.shuffle_vector(wv, ir.Constant(v4, None), ir.Constant(ir.VectorType(ir.IntType(32), 4), [0] * 4))
+        fma4 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4, v4, v4]), "llvm.fmuladd.v4f64")
+        for off in (0, 4):
+            pa = builder.bitcast(builder.gep(ap, [i64(off)]), v4.as_pointer())
+            pv = builder.bitcast(builder.gep(vp, [i64(off)]), v4.as_pointer())
+            builder.store(builder.call(fma4, [wv, builder.load(pv, align=8), builder.load(pa, align=8)]), pa, align=8)
+        fma1 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fmuladd.f64")
+        pa = builder.gep(ap, [i64(8)])
+        pv = builder.gep(vp, [i64(8)])
+        builder.store(builder.call(fma1, [w, builder.load(pv), builder.load(pa)]), pa)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+_IF = tuple(1.0 / math.factorial(k) for k in range(14))  # 1 / k!
+ERF_POLY_DEG = 18
+#: :func:`_seg_gauss_point3` for cutoffs up to ``ERF_POLY_XMAX sqrt(2) w`` (3.53 w; |error| of the erf
+#: polynomial < 4e-15 up to there) and segments of at least ``POLY_MIN_L w`` (below, the difference of two
+#: erf loses digits: :func:`_seg_gauss_point3_tab` integrates those by quadrature)
+ERF_POLY_XMAX = 2.5
+POLY_MIN_L = 0.05
+
+
+@njit(cache=True, inline="always", fastmath=True)
+def _erf_poly(x: float, cf: np.ndarray, it2: float) -> float:
+    """erf(x) for |x| <= xmax by ``x P(2 x^2 / xmax^2 - 1)`` (``cf`` monomial coefficients, it2 = 2 / xmax^2):
+    straight-line code (no table, no branch), so a loop of them vectorises."""
+    y = min(x * x * it2, 2.0) - 1.0
+    # Estrin's scheme (degree 18): short dependency chains, so consecutive cells overlap in the pipeline
+    y2 = y * y
+    y4 = y2 * y2
+    y8 = y4 * y4
+    q0 = (cf[0] + cf[1] * y) + (cf[2] + cf[3] * y) * y2
+    q1 = (cf[4] + cf[5] * y) + (cf[6] + cf[7] * y) * y2
+    q2 = (cf[8] + cf[9] * y) + (cf[10] + cf[11] * y) * y2
+    q3 = (cf[12] + cf[13] * y) + (cf[14] + cf[15] * y) * y2
+    q4 = (cf[16] + cf[17] * y) + cf[18] * y2
+    return x * (((q0 + q1 * y4) + (q2 + q3 * y4) * y8) + q4 * (y8 * y8))
+
+
+@njit(cache=True, inline="always", fastmath=True)
+def _exp_poly(y: float) -> float:
+    """exp(y) for -6.25 <= y <= 0 (relative error < 6e-15): Taylor polynomial of degree 13 of exp(y / 16)
+    by Estrin's scheme, squared four times. Straight-line code, so a loop of them vectorises."""
+    z = y * 0.0625
+    z2 = z * z
+    z4 = z2 * z2
+    z8 = z4 * z4
+    p0 = (1.0 + z) + (_IF[2] + _IF[3] * z) * z2
+    p1 = (_IF[4] + _IF[5] * z) + (_IF[6] + _IF[7] * z) * z2
+    p2 = (_IF[8] + _IF[9] * z) + (_IF[10] + _IF[11] * z) * z2
+    p3 = _IF[12] + _IF[13] * z
+    r = (p0 + p1 * z4) + (p2 + p3 * z4) * z8
+    r *= r
+    r *= r
+    r *= r
+    return r * r
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarray, nch: int, ch0: int,
+                      glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, p: np.ndarray, inv_vavg: float,
+                      cf: np.ndarray, ibuf: np.ndarray, DN: np.ndarray, Q2: np.ndarray, W: np.ndarray,
+                      runs: np.ndarray) -> None:
+    """Point-mode truncated-Gaussian line integral of one segment a -> a + e on a 3-D grid (9 values ``v``).
+
+    The exact closed form at every cell centre x within the cutoff c of the segment,
+    ``pref exp(-q^2 / 2w^2) (erf(u_hi / sqrt(2) w) - erf(u_lo / sqrt(2) w))`` (q the distance from x to
+    the segment's line, [u_lo, u_hi] the part of the segment inside the sphere of radius c about x), in
+    three passes over the segment's footprint: (1) per grid column, the cells that may lie within c (an
+    interval, :func:`_column_range`) and each cell's distances along and to the line; (2) every cell's
+    weight in one branch-free loop that LLVM vectorises: exp and erf by polynomials (:func:`_exp_poly`,
+    :func:`_erf_poly`; relative error < 6e-15 and absolute < 4e-15), cells outside the sphere get zero;
+    (3) ``v`` times the weights added to the column's cells, 4-wide (:func:`_fma9`). ``DN``, ``Q2``,
+    ``W`` (cells) and ``runs`` (columns) are per-thread scratch.
+    """
+    c = p[2]
+    w = p[3]
+    c2 = c * c
+    i0 = ibuf[:, 0]
+    i1 = ibuf[:, 1]
+    if not _segment_box(a, e, c, glo, gh, gn, _ALL3, ibuf):
+        return
+    ex, ey, ez = e[0], e[1], e[2]
+    L2 = ex * ex + ey * ey + ez * ez
+    L = math.sqrt(L2)
+    nx, ny, nz = ex / L, ey / L, ez / L
+    inv2w2 = 0.5 / (w * w)
+    ws2i = 1.0 / (kf.SQRT2 * w)
+    xm = c * ws2i
+    it2 = 2.0 / (xm * xm)
+    A = p[9] * inv_vavg
+    pref = A * w * kf.SQRT_PI_2 / L
+    zlo = min(a[2], a[2] + ez)
+    zhi = max(a[2], a[2] + ez)
+    gz0 = glo[2] - a[2]
+    hz = gh[2]
+    sy = gn[2] * nch
+    sx = gn[1] * sy
+    npt = 0
+    nr = 0
+    for i in range(i0[0], i1[0] + 1):
+        dx = glo[0] + (i + 0.5) * gh[0] - a[0]
+        for j in range(i0[1], i1[1] + 1):
+            dy = glo[1] + (j + 0.5) * gh[1] - a[1]
+            k0, k1 = _column_range(dx, dy, ex, ey, c2, zlo, zhi, glo[2], hz, i0[2], i1[2])
+            if k1 < k0:
+                continue
+            txy = dx * nx + dy * ny
+            rxy = dx * dx + dy * dy
+            runs[nr, 0] = i * sx + j * sy + k0 * nch + ch0
+            runs[nr, 1] = k1 - k0 + 1
+            nr += 1
+            up = np.uint64(npt - k0)
+            for kk in range(k0, k1 + 1):
+                dz = gz0 + (kk + 0.5) * hz
+                DN[up + np.uint64(kk)] = txy + dz * nz
+                Q2[up + np.uint64(kk)] = rxy + dz * dz
+            npt += k1 - k0 + 1
+    for t in range(np.uint64(npt)):
+        dn = DN[t]
+        q2 = max(Q2[t] - dn * dn, 0.0)
+        hh = math.sqrt(max(c2 - q2, 0.0))
+        ul = max(-dn, -hh) * ws2i
+        uh = max(min(L - dn, hh) * ws2i, ul)
+        ec = _exp_poly(-min(q2, c2) * inv2w2)
+        W[t] = pref * ec * (_erf_poly(uh, cf, it2) - _erf_poly(ul, cf, it2))
+    u = np.uint64(0)
+    for r in range(nr):
+        base = runs[r, 0]
+        for _ in range(runs[r, 1]):
+            _fma9(accf, np.uint64(base), W[u], v)  # type: ignore[call-arg]
+            base += nch
+            u += np.uint64(1)
+
+
 def deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray,
                      glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, res: np.ndarray, per: np.ndarray,
                      period: np.ndarray, p: np.ndarray, D: int, inv_vavg: float, method: int,
                      slab_axis: int, slab_w: int) -> None:
     """Add ``vals[m, :] * int_0^1 G(x_cell - a_m - s e_m) ds`` to ``acc[..., ch0:ch0+K]``."""
+    xm = float(p[2]) / (math.sqrt(2.0) * float(p[3])) if p[3] > 0.0 else 0.0
+    poly = (method == M_POINT_RADIAL and int(p[0]) == kf.KIND_GAUSS and p[4] == 0.0 and D == 3
+            and vals.shape[1] == 9 and 0.0 < xm <= ERF_POLY_XMAX)
+    cf = erf_poly_coeffs(xm) if poly else np.zeros(1)
     _deposit_segments(a0, e0, vals, ch0, acc, glo, gh, gn, res, per, period, p, D, inv_vavg, method, slab_axis,
-                      slab_w, get_num_threads())
+                      slab_w, get_num_threads(), cf)
+
+
+@functools.lru_cache(maxsize=16)
+def erf_poly_coeffs(xmax: float) -> np.ndarray:
+    """Monomial coefficients (ERF_POLY_DEG + 1,) of P with erf(x) = x P(2 x^2 / xmax^2 - 1), |x| <= xmax:
+    Chebyshev interpolation of erf(sqrt(t)) / sqrt(t) in t = x^2 at 64 nodes (|error| < 4e-15 for
+    xmax <= ERF_POLY_XMAX; measured in the tests)."""
+    nodes = np.cos(np.pi * (np.arange(64) + 0.5) / 64)
+    t = (nodes + 1.0) * 0.5 * xmax * xmax
+    r = np.sqrt(t)
+    f = np.array([math.erf(x) / x for x in r])
+    cheb = np.polynomial.chebyshev.chebfit(nodes, f, ERF_POLY_DEG)
+    out = np.ascontiguousarray(np.polynomial.chebyshev.cheb2poly(cheb), dtype=np.float64)
+    out.setflags(write=False)
+    return out
 
 
 @njit(cache=True, parallel=True)
 def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int, acc: np.ndarray,
                       glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, res: np.ndarray, per: np.ndarray,
                       period: np.ndarray, p: np.ndarray, D: int, inv_vavg: float, method: int,
-                      slab_axis: int, slab_w: int, nbins: int) -> None:
+                      slab_axis: int, slab_w: int, nbins: int, cf: np.ndarray) -> None:
     c = p[2] * math.sqrt(2.0) if p[4] != 0.0 else p[2]
     m = a0.shape[0]
     cmin = np.empty((m, 3))
@@ -943,6 +1124,8 @@ def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int
     fast_gauss = (method == M_POINT_RADIAL and int(p[0]) == kf.KIND_GAUSS and p[4] == 0.0 and D > 0
                   and vals.shape[1] == 9)
     etab = kf.erf_table(p[2] / (kf.SQRT2 * p[3]) + 0.1) if fast_gauss else np.zeros((1, kf.ERF_DEG + 1))
+    use_poly = cf.shape[0] == ERF_POLY_DEG + 1
+    lmin2 = (POLY_MIN_L * p[3]) ** 2
     nch = acc.shape[3]
     accf = acc.reshape(-1)
     for color in range(4):
@@ -956,6 +1139,10 @@ def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int
             fxy = np.empty(32)
             gw = np.empty(32)
             v = np.empty(vals.shape[1])
+            DN = np.empty(maxc * maxc * maxc)
+            Q2 = np.empty(maxc * maxc * maxc)
+            W = np.empty(maxc * maxc * maxc)
+            runs = np.empty((maxc * maxc, 2), np.int64)
             for bq in range(ptr[bn], ptr[bn + 1]):
                 s = blocks[bq]
                 for q in range(start[s], start[s + 1]):
@@ -967,9 +1154,12 @@ def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int
                     if fast_gauss and e[0] * e[0] + e[1] * e[1] + e[2] * e[2] > 1e-24 * p[2] * p[2]:
                         for k in range(vals.shape[1]):
                             v[k] = vals[mm, k]
-                        if D == 3:
-                            _seg_gauss_point3(a, e, v, accf, nch, ch0, glo, gh, gn, p, inv_vavg, tab, fxy, gw,
-                                              etab, ibuf)
+                        if D == 3 and use_poly and e[0] * e[0] + e[1] * e[1] + e[2] * e[2] >= lmin2:
+                            _seg_gauss_point3(a, e, v, accf, nch, ch0, glo, gh, gn, p, inv_vavg, cf, ibuf, DN, Q2,
+                                              W, runs)
+                        elif D == 3:
+                            _seg_gauss_point3_tab(a, e, v, accf, nch, ch0, glo, gh, gn, p, inv_vavg, tab, fxy, gw,
+                                                  etab, ibuf)
                         else:
                             _seg_gauss_point(a, e, v, accf, nch, ch0, glo, gh, gn, res, p, D, inv_vavg, etab,
                                              ibuf)
