@@ -456,8 +456,11 @@ def _point_gauss3(y0: float, y1: float, y2: float, v: np.ndarray, accf: np.ndarr
                 if rxy + uz[cidx] < c2:
                     wgt = fa * gz[cidx]
                     ub = np.uint64(base)
-                    for q in range(kv):
-                        accf[ub + np.uint64(q)] += wgt * v[q]
+                    if kv == 26:
+                        _fma26(accf, ub, wgt, v)  # type: ignore[call-arg]
+                    else:
+                        for q in range(kv):
+                            accf[ub + np.uint64(q)] += wgt * v[q]
                 base += nch
 
 
@@ -918,37 +921,50 @@ def _seg_gauss_point3_tab(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.
                 base += nch
 
 
-@intrinsic
-def _fma9(typingctx, arr, base, wgt, v):  # type: ignore[no-untyped-def]
-    """``arr[base:base + 9] += wgt * v[:9]`` as two 4-wide fused multiply-adds and one scalar one (numba leaves
-    LLVM's SLP vectoriser off, so the nine scalar updates of :func:`_add9` are not combined by themselves).
-    Unchecked: ``base + 9 <= arr.size`` and ``v.size >= 9`` are the caller's (both C-contiguous float64)."""
-    sig = types.void(arr, base, wgt, v)
+def _fma_intrinsic(n: int):  # type: ignore[no-untyped-def]
+    """An intrinsic ``f(arr, base, wgt, v)``: ``arr[base:base + n] += wgt * v[:n]`` as n // 4 four-wide fused
+    multiply-adds and n % 4 scalar ones (numba leaves LLVM's SLP vectoriser off, so n scalar updates are
+    not combined by themselves, and a loop vectoriser's version checks for aliasing at every call).
+    Unchecked: ``base + n <= arr.size`` and ``v.size >= n`` are the caller's (both C-contiguous float64)."""
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        aty, _, _, vty = signature.args
-        i64 = ir.IntType(64)
-        a = context.make_array(aty)(context, builder, args[0])
-        vv = context.make_array(vty)(context, builder, args[3])
-        ap = cgutils.get_item_pointer(context, builder, aty, a, [args[1]], wraparound=False, boundscheck=False)
-        vp = cgutils.get_item_pointer(context, builder, vty, vv, [i64(0)], wraparound=False, boundscheck=False)
-        d = ir.DoubleType()
-        v4 = ir.VectorType(d, 4)
-        w = args[2]
-        wv = builder.insert_element(ir.Constant(v4, None), w, ir.IntType(32)(0))
-        wv = builder.shuffle_vector(wv, ir.Constant(v4, None), ir.Constant(ir.VectorType(ir.IntType(32), 4), [0] * 4))
-        fma4 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4, v4, v4]), "llvm.fmuladd.v4f64")
-        for off in (0, 4):
-            pa = builder.bitcast(builder.gep(ap, [i64(off)]), v4.as_pointer())
-            pv = builder.bitcast(builder.gep(vp, [i64(off)]), v4.as_pointer())
-            builder.store(builder.call(fma4, [wv, builder.load(pv, align=8), builder.load(pa, align=8)]), pa, align=8)
-        fma1 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fmuladd.f64")
-        pa = builder.gep(ap, [i64(8)])
-        pv = builder.gep(vp, [i64(8)])
-        builder.store(builder.call(fma1, [w, builder.load(pv), builder.load(pa)]), pa)
-        return context.get_dummy_value()
+    def fma(typingctx, arr, base, wgt, v):  # type: ignore[no-untyped-def]
+        sig = types.void(arr, base, wgt, v)
 
-    return sig, codegen
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            aty, _, _, vty = signature.args
+            i64 = ir.IntType(64)
+            a = context.make_array(aty)(context, builder, args[0])
+            vv = context.make_array(vty)(context, builder, args[3])
+            ap = cgutils.get_item_pointer(context, builder, aty, a, [args[1]], wraparound=False, boundscheck=False)
+            vp = cgutils.get_item_pointer(context, builder, vty, vv, [i64(0)], wraparound=False, boundscheck=False)
+            d = ir.DoubleType()
+            v4 = ir.VectorType(d, 4)
+            w = args[2]
+            wv = builder.insert_element(ir.Constant(v4, None), w, ir.IntType(32)(0))
+            wv = builder.shuffle_vector(wv, ir.Constant(v4, None),
+                                        ir.Constant(ir.VectorType(ir.IntType(32), 4), [0] * 4))
+            fma4 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4, v4, v4]),
+                                                  "llvm.fmuladd.v4f64")
+            fma1 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fmuladd.f64")
+            for off in range(0, n - n % 4, 4):
+                pa = builder.bitcast(builder.gep(ap, [i64(off)]), v4.as_pointer())
+                pv = builder.bitcast(builder.gep(vp, [i64(off)]), v4.as_pointer())
+                builder.store(builder.call(fma4, [wv, builder.load(pv, align=8), builder.load(pa, align=8)]), pa,
+                              align=8)
+            for off in range(n - n % 4, n):
+                pa = builder.gep(ap, [i64(off)])
+                pv = builder.gep(vp, [i64(off)])
+                builder.store(builder.call(fma1, [w, builder.load(pv), builder.load(pa)]), pa)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    fma.__name__ = fma.__qualname__ = f"_fma{n}"
+    return intrinsic(fma)
+
+
+_fma9 = _fma_intrinsic(9)  # a contact's nine stress values
+_fma26 = _fma_intrinsic(26)  # a particle's 26 values (N_PARTICLE_CHANNELS)
 
 
 _IF = tuple(1.0 / math.factorial(k) for k in range(14))  # 1 / k!
