@@ -366,8 +366,11 @@ def _point_item(y0: float, y1: float, y2: float, row: int, vals: np.ndarray, ch0
                 for kk in range(k0, k1 + 1):
                     wgt = fxy * gz[kk - ax2]
                     if wgt != 0.0:
-                        for q in range(ukv):
-                            accf[base + q] += wgt * v[q]
+                        if kv == 26:
+                            _fma26(accf, base, wgt, v)  # type: ignore[call-arg]
+                        else:
+                            for q in range(ukv):
+                                accf[base + q] += wgt * v[q]
                     base += nch
             elif method == M_POINT_GAUSS:
                 fa = A * fxy
@@ -575,18 +578,19 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
         nq = kf.cell_line_nodes(p, seg_len)
         xs = kf.GL_X[nq - 1]
         ws = kf.GL_W[nq - 1]
-        # buf[k, q, i]: cell factor along axis k at node q
+        # bt[k, i, q]: cell factor along axis k at node q (buf's memory, nodes contiguous)
+        bt = buf.reshape((3, buf.shape[2], buf.shape[1]))
         for k in range(3):
             i0 = ibuf[k, 0]
             for q in range(nq):
                 if not res[k]:
-                    buf[k, q, 0] = 1.0
+                    bt[k, 0, q] = 1.0
                     continue
                 yk = a[k] + xs[q] * e[k]
                 f_prev = kf.cdf1p(p, glo[k] + i0 * gh[k] - yk)
                 for i in range(i0, ibuf[k, 1] + 1):
                     f_next = kf.cdf1p(p, glo[k] + (i + 1) * gh[k] - yk)
-                    buf[k, q, i - i0] = (f_next - f_prev) / gh[k]
+                    bt[k, i - i0, q] = (f_next - f_prev) / gh[k]
                     f_prev = f_next
         fxy = fbuf
         accf = acc.reshape(-1)
@@ -602,7 +606,7 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
                 jb = j - ibuf[1, 0]
                 anyv = False
                 for q in range(nq):
-                    fxy[q] = ws[q] * buf[0, q, ia] * buf[1, q, jb] * inv_vavg
+                    fxy[q] = ws[q] * bt[0, ia, q] * bt[1, jb, q] * inv_vavg
                     if fxy[q] != 0.0:
                         anyv = True
                 if not anyv:
@@ -612,10 +616,13 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
                     kc = kk - ibuf[2, 0]
                     wgt = 0.0
                     for q in range(nq):
-                        wgt += fxy[q] * buf[2, q, kc]
+                        wgt += fxy[q] * bt[2, kc, q]
                     if wgt != 0.0:
-                        for q in range(ukv):
-                            accf[base + q] += wgt * vrow[q]
+                        if kv == 9:
+                            _fma9(accf, base, wgt, vrow)  # type: ignore[call-arg]
+                        else:
+                            for q in range(ukv):
+                                accf[base + q] += wgt * vrow[q]
                     base += nch
         return
     # point mode: exact line integral per cell centre, columns pruned by their distance to the segment
