@@ -167,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
                     err_r = np.abs(rho - s.mass).max() / rho.max()
                     err_s = np.abs(sig - s.contact_stress).max() / np.abs(sig).max()
                     ref_stats = (snap.particles.n, tref, dt, err_r, err_s)
+                del s  # before the next case allocates its accumulators (process peak RSS = one case)
     print("\nscaling exponent b in cpu time ~ N^b (fit over the sizes run):")
     for (kn, gname), pts in results.items():
         if len(pts) >= 2:
