@@ -677,6 +677,14 @@ def _segment_item(a: np.ndarray, e: np.ndarray, row: int, vals: np.ndarray, ch0:
 
 # ------------------------------------------------------------ point-mode Gaussian segments (fast path)
 @njit(cache=True, inline="always", fastmath=True)
+def _segment_frame(e: np.ndarray, w: float, A: float) -> tuple[float, float, float, float, float, float, float]:
+    """A segment's length L, unit vector (nx, ny, nz), 1 / 2w^2, 1 / (sqrt(2) w) and the closed form's
+    prefactor A w sqrt(pi / 2) / L (A the kernel's normalisation) for the point-mode Gaussian paths."""
+    L = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    return L, e[0] / L, e[1] / L, e[2] / L, 0.5 / (w * w), 1.0 / (kf.SQRT2 * w), A * w * kf.SQRT_PI_2 / L
+
+
+@njit(cache=True, inline="always", fastmath=True)
 def _add9(accf: np.ndarray, base: int, wgt: float, v0: float, v1: float, v2: float, v3: float, v4: float,
           v5: float, v6: float, v7: float, v8: float) -> None:
     """Add ``wgt * v`` to the nine channels at ``accf[base:base + 9]`` (unsigned indices, no wrap-around code)."""
@@ -710,13 +718,7 @@ def _seg_gauss_point(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarr
     if not _segment_box(a, e, c, glo, gh, gn, res, ibuf):
         return
     ex, ey, ez = e[0], e[1], e[2]
-    L2 = ex * ex + ey * ey + ez * ez
-    L = math.sqrt(L2)
-    nx, ny, nz = ex / L, ey / L, ez / L
-    inv2w2 = 0.5 / (w * w)
-    ws2i = 1.0 / (kf.SQRT2 * w)
-    A = p[6 + D] * inv_vavg
-    pref = A * w * kf.SQRT_PI_2 / L
+    L, nx, ny, nz, inv2w2, ws2i, pref = _segment_frame(e, w, p[6 + D] * inv_vavg)
     v0, v1, v2, v3, v4, v5, v6, v7, v8 = v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]
     zlo = min(a[2], a[2] + ez)
     zhi = max(a[2], a[2] + ez)
@@ -797,13 +799,8 @@ def _seg_gauss_point3_tab(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.
     if not _segment_box(a, e, c, glo, gh, gn, _ALL3, ibuf):
         return
     ex, ey, ez = e[0], e[1], e[2]
-    L2 = ex * ex + ey * ey + ez * ez
-    L = math.sqrt(L2)
-    nx, ny, nz = ex / L, ey / L, ez / L
-    inv2w2 = 0.5 / (w * w)
-    ws2i = 1.0 / (kf.SQRT2 * w)
     A = p[9] * inv_vavg
-    pref = A * w * kf.SQRT_PI_2 / L
+    L, nx, ny, nz, inv2w2, ws2i, pref = _segment_frame(e, w, A)
     lam = L / w
     use_q = lam <= 12.0
     nq = 0
@@ -1044,15 +1041,9 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
     if not _segment_box(a, e, c, glo, gh, gn, _ALL3, ibuf):
         return
     ex, ey, ez = e[0], e[1], e[2]
-    L2 = ex * ex + ey * ey + ez * ez
-    L = math.sqrt(L2)
-    nx, ny, nz = ex / L, ey / L, ez / L
-    inv2w2 = 0.5 / (w * w)
-    ws2i = 1.0 / (kf.SQRT2 * w)
+    L, nx, ny, nz, inv2w2, ws2i, pref = _segment_frame(e, w, p[9] * inv_vavg)
     xm = c * ws2i
     it2 = 2.0 / (xm * xm)
-    A = p[9] * inv_vavg
-    pref = A * w * kf.SQRT_PI_2 / L
     zlo = min(a[2], a[2] + ez)
     zhi = max(a[2], a[2] + ez)
     gz0 = glo[2] - a[2]
