@@ -1093,9 +1093,9 @@ def deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int,
                      slab_axis: int, slab_w: int) -> None:
     """Add ``vals[m, :] * int_0^1 G(x_cell - a_m - s e_m) ds`` to ``acc[..., ch0:ch0+K]``."""
     xm = float(p[2]) / (math.sqrt(2.0) * float(p[3])) if p[3] > 0.0 else 0.0
-    poly = (method == M_POINT_RADIAL and int(p[0]) == kf.KIND_GAUSS and p[4] == 0.0 and D == 3
-            and vals.shape[1] == 9 and 0.0 < xm <= ERF_POLY_XMAX)
-    cf = erf_poly_coeffs(xm) if poly else np.zeros(1)
+    # the erf polynomial when the cutoff is in its range (which segments take that path is decided in the
+    # compiled loop, with the other fast-path conditions)
+    cf = erf_poly_coeffs(xm) if D == 3 and 0.0 < xm <= ERF_POLY_XMAX else np.zeros(1)
     _deposit_segments(a0, e0, vals, ch0, acc, glo, gh, gn, res, per, period, p, D, inv_vavg, method, slab_axis,
                       slab_w, get_num_threads(), cf)
 
