@@ -273,3 +273,96 @@ def test_resume_matches_exact_time_labels_only(tmp_path: Path) -> None:
     assert existing_output(tmp_path / "fields_4", 10, Gaussian(width=0.01), "line", "tension", 4.0) is None
     (tmp_path / "fields_4.vti").write_text("truncated garbage")  # unreadable: recomputed, not an error
     assert existing_output(tmp_path / "fields_4", 10, Gaussian(width=0.01), "line", "tension", 4.0) is None
+
+
+class _SwallowsSigint:
+    """A finaliser during which SIGINT arrives: Python prints "Exception ignored in ..." and carries on
+    (what llvmlite's ObjectRef.__del__ did to a CI run of the profile test above)."""
+
+    def __del__(self) -> None:
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100000):  # the Python-level handler runs here, inside __del__
+            pass
+
+
+def _swallowed_sigint() -> None:
+    old = sys.unraisablehook
+    seen: list[type[BaseException] | None] = []
+    sys.unraisablehook = lambda u: seen.append(u.exc_type)
+    try:
+        obj = _SwallowsSigint()
+        del obj
+    finally:
+        sys.unraisablehook = old
+    assert seen == [KeyboardInterrupt]  # the interrupt was raised and swallowed
+
+
+def test_sigint_swallowed_by_a_finaliser_still_stops_atomic_writes(tmp_path: Path) -> None:
+    from demcg import interrupt
+    from demcg.writers.atomic import atomic_write_text
+
+    target = tmp_path / "out.csv"
+    target.write_text("old content\n")
+    with interrupt.handling_sigint():
+        _swallowed_sigint()
+        assert interrupt.pending()
+        with pytest.raises(KeyboardInterrupt):
+            atomic_write_text(target, "new content\n")
+    assert target.read_text() == "old content\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]  # no temporary file left
+    assert signal.getsignal(signal.SIGINT) is not interrupt._handler  # the previous handler is back
+
+
+def test_cli_exits_130_after_a_swallowed_sigint(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A command whose only Ctrl-C was swallowed by a finaliser still ends with exit code 130, writes
+    nothing, and prints the one-line error."""
+    from demcg.cli import app, main
+    from demcg.writers.atomic import atomic_write_text
+
+    target = tmp_path / "out.csv"
+
+    def swallow_then_write() -> None:
+        _swallowed_sigint()
+        atomic_write_text(target, "written\n")
+
+    app.command("swallow-then-write")(swallow_then_write)
+    try:
+        rc = main(["swallow-then-write"])
+    finally:
+        app.registered_commands.pop()
+    assert rc == 130
+    assert not target.exists()
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "error: interrupted"
+
+
+def test_cli_exits_130_when_the_swallowed_sigint_came_after_the_last_write(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from demcg.cli import app, main
+
+    def swallow() -> None:
+        _swallowed_sigint()
+
+    app.command("swallow")(swallow)
+    try:
+        rc = main(["swallow"])
+    finally:
+        app.registered_commands.pop()
+    assert rc == 130
+    assert capsys.readouterr().err.strip() == "error: interrupted"
+
+
+def test_every_command_reports_a_ctrl_c(capsys: pytest.CaptureFixture[str]) -> None:
+    """A KeyboardInterrupt in any sub-command (typer turns it into a silent return value of 130) ends
+    with the one-line error and 130."""
+    from demcg.cli import app, main
+
+    def interrupted() -> None:
+        raise KeyboardInterrupt
+
+    app.command("interrupted")(interrupted)
+    try:
+        rc = main(["interrupted"])
+    finally:
+        app.registered_commands.pop()
+    assert rc == 130
+    assert capsys.readouterr().err.strip() == "error: interrupted"

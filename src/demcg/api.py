@@ -6,7 +6,7 @@ from collections.abc import Callable, Iterable, Iterator, Sized
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
-from . import parallel
+from . import interrupt, parallel
 from .errors import ParameterError
 from .fields import Fields, check_names, check_sign
 from .grid import UniformGrid
@@ -76,6 +76,7 @@ def check_support_and_overlap(mesh: Any, snap: Snapshot, kernel: Any) -> None:
 
 def _checked(snapshots: Iterable[Snapshot], mesh: Any, kernel: Any) -> Iterator[Snapshot]:
     for snap in snapshots:
+        interrupt.check()  # a Ctrl-C a finaliser swallowed ends the series here
         if isinstance(snap, Snapshot):
             check_support_and_overlap(mesh, snap, kernel)
         yield snap

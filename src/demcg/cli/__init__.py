@@ -12,6 +12,7 @@ import sys
 
 import typer
 
+from .. import interrupt
 from ..errors import DemcgError
 
 app = typer.Typer(
@@ -66,7 +67,13 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     try:
-        rc = app(args=args, standalone_mode=False)
+        with interrupt.handling_sigint():
+            rc = app(args=args, standalone_mode=False)
+        # typer returns 130 for a KeyboardInterrupt; pending() also catches a Ctrl-C that a finaliser
+        # (numba/llvmlite) swallowed. Outputs already written are complete (atomic writes).
+        if rc == 130 or interrupt.pending():
+            typer.echo("error: interrupted", err=True)
+            return 130
     except DemcgError as exc:
         if debug:
             raise
@@ -92,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
             raise
         typer.echo(f"error: {type(exc).__name__}: {exc} (run with --debug for the traceback)", err=True)
         return 1
-    # with standalone_mode=False click returns the exit code of an Exit (e.g. 130 after Ctrl-C)
+    # with standalone_mode=False click returns the exit code of an Exit
     return rc if isinstance(rc, int) else 0
 
 

@@ -7,11 +7,10 @@ kernel and a mesh from the options and call :func:`demcg.api.coarse_grain`; no p
 from __future__ import annotations
 
 import contextlib
-import functools
 import itertools
 import re
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -197,29 +196,6 @@ def _echo(msg: str, quiet: bool) -> None:
         typer.echo(msg)
 
 
-def _interruptible(fn: Callable[..., None]) -> Callable[..., None]:
-    """Ctrl-C (SIGINT) ends the command with ``error: interrupted`` and exit code 130.
-
-    typer turns a KeyboardInterrupt into an exit code that ``standalone_mode=False`` callers receive as a
-    return value, so without this an interrupted run would end silently with status 0. Outputs already
-    written are complete (atomic writes); the one being written is discarded.
-    """
-
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> None:
-        try:
-            fn(*args, **kwargs)
-        except KeyboardInterrupt:
-            from . import _state
-
-            if _state.get("debug"):
-                raise
-            typer.echo("error: interrupted", err=True)
-            raise SystemExit(130) from None
-
-    return wrapper
-
-
 VTK_SUFFIXES = (".vti", ".vtu", ".vts", ".vtr", ".vtp", ".vtk")
 
 
@@ -299,7 +275,6 @@ _WIDTH_HELP = ("Kernel width in metres (Gaussian standard deviation; Lucy/linear
                "or in mean particle diameters: 1d, 2.5d.")
 
 
-@_interruptible
 def fields_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
     output: Path = typer.Option(..., "-o", "--output",
@@ -409,7 +384,6 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
     _echo(f"wrote {pvd} ({len(paths)} times)", quiet)
 
 
-@_interruptible
 def profile_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
     output: Path = typer.Option(..., "-o", "--output", help="Output CSV file."),

@@ -1,6 +1,6 @@
 """Atomic file writes: write a temporary file in the target's folder, then ``os.replace`` it.
 
-A write that fails (an exception, Ctrl-C) removes its temporary file and leaves any existing file at the
+A write that fails (an exception, Ctrl-C, or a Ctrl-C recorded by :mod:`demcg.interrupt`) removes its temporary file and leaves any existing file at the
 target path untouched; readers never see a half-written file.
 """
 
@@ -12,6 +12,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
+
+from ..interrupt import check as _check_interrupt
 
 __all__ = ["atomic_path", "atomic_open", "atomic_write_text"]
 
@@ -41,6 +43,7 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
     tmp = Path(tmp_name)
     try:
         yield tmp
+        _check_interrupt()  # a Ctrl-C swallowed by a finaliser still stops the commit
         os.chmod(tmp, _final_mode(target))
         os.replace(tmp, target)
     except BaseException:
