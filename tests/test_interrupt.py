@@ -313,10 +313,20 @@ def test_sigint_swallowed_by_a_finaliser_still_stops_atomic_writes(tmp_path: Pat
     assert signal.getsignal(signal.SIGINT) is not interrupt._handler  # the previous handler is back
 
 
+def _run_command(fn: Callable[[], None]) -> int:
+    """``demcg.cli.main`` on a sub-command registered for the test (removed afterwards)."""
+    from demcg.cli import app, main
+
+    app.command("test-only")(fn)
+    try:
+        return main(["test-only"])
+    finally:
+        app.registered_commands.pop()
+
+
 def test_cli_exits_130_after_a_swallowed_sigint(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A command whose only Ctrl-C was swallowed by a finaliser still ends with exit code 130, writes
     nothing, and prints the one-line error."""
-    from demcg.cli import app, main
     from demcg.writers.atomic import atomic_write_text
 
     target = tmp_path / "out.csv"
@@ -325,44 +335,19 @@ def test_cli_exits_130_after_a_swallowed_sigint(tmp_path: Path, capsys: pytest.C
         _swallowed_sigint()
         atomic_write_text(target, "written\n")
 
-    app.command("swallow-then-write")(swallow_then_write)
-    try:
-        rc = main(["swallow-then-write"])
-    finally:
-        app.registered_commands.pop()
-    assert rc == 130
+    assert _run_command(swallow_then_write) == 130
     assert not target.exists()
     assert capsys.readouterr().err.strip().splitlines()[-1] == "error: interrupted"
 
 
-def test_cli_exits_130_when_the_swallowed_sigint_came_after_the_last_write(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from demcg.cli import app, main
-
-    def swallow() -> None:
-        _swallowed_sigint()
-
-    app.command("swallow")(swallow)
-    try:
-        rc = main(["swallow"])
-    finally:
-        app.registered_commands.pop()
-    assert rc == 130
-    assert capsys.readouterr().err.strip() == "error: interrupted"
+def _raise_keyboard_interrupt() -> None:
+    raise KeyboardInterrupt
 
 
-def test_every_command_reports_a_ctrl_c(capsys: pytest.CaptureFixture[str]) -> None:
-    """A KeyboardInterrupt in any sub-command (typer turns it into a silent return value of 130) ends
-    with the one-line error and 130."""
-    from demcg.cli import app, main
-
-    def interrupted() -> None:
-        raise KeyboardInterrupt
-
-    app.command("interrupted")(interrupted)
-    try:
-        rc = main(["interrupted"])
-    finally:
-        app.registered_commands.pop()
-    assert rc == 130
+@pytest.mark.parametrize("command", [_swallowed_sigint, _raise_keyboard_interrupt],
+                         ids=["swallowed-after-the-last-write", "plain-keyboard-interrupt"])
+def test_every_command_reports_a_ctrl_c(command: Callable[[], None], capsys: pytest.CaptureFixture[str]) -> None:
+    """A Ctrl-C in any sub-command ends with the one-line error and 130: a KeyboardInterrupt (which typer
+    turns into a silent return value of 130) and one that a finaliser swallowed after the last write."""
+    assert _run_command(command) == 130
     assert capsys.readouterr().err.strip() == "error: interrupted"
