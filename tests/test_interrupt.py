@@ -311,6 +311,9 @@ def test_sigint_swallowed_by_a_finaliser_still_stops_atomic_writes(tmp_path: Pat
     assert target.read_text() == "old content\n"
     assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]  # no temporary file left
     assert signal.getsignal(signal.SIGINT) is not interrupt._handler  # the previous handler is back
+    assert not interrupt.pending()  # and the record is gone: library writes after the block go through
+    atomic_write_text(target, "new content\n")
+    assert target.read_text() == "new content\n"
 
 
 def _run_command(fn: Callable[[], None]) -> int:

@@ -40,7 +40,8 @@ def check() -> None:
 
 @contextlib.contextmanager
 def handling_sigint() -> Iterator[None]:
-    """Install the recording SIGINT handler for the block (main thread only; elsewhere a no-op)."""
+    """Install the recording SIGINT handler for the block (main thread only; elsewhere a no-op). The record
+    lasts as long as the block: read :func:`pending` inside it."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -50,3 +51,4 @@ def handling_sigint() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        _pending.clear()  # later library calls in this process are not interrupted by this block's Ctrl-C

@@ -69,9 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with interrupt.handling_sigint():
             rc = app(args=args, standalone_mode=False)
-        # typer returns 130 for a KeyboardInterrupt; pending() also catches a Ctrl-C that a finaliser
-        # (numba/llvmlite) swallowed. Outputs already written are complete (atomic writes).
-        if rc == 130 or interrupt.pending():
+            # typer returns 130 for a KeyboardInterrupt; pending() also catches a Ctrl-C that a finaliser
+            # (numba/llvmlite) swallowed. Outputs already written are complete (atomic writes).
+            interrupted = rc == 130 or interrupt.pending()
+        if interrupted:
             typer.echo("error: interrupted", err=True)
             return 130
     except DemcgError as exc:
