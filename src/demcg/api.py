@@ -82,10 +82,6 @@ def _checked(snapshots: Iterable[Snapshot], mesh: Any, kernel: Any) -> Iterator[
         yield snap
 
 
-def _metadata(snap: Snapshot) -> dict[str, Any]:
-    return {"source": snap.source, "format": snap.format}
-
-
 def _progress(snapshots: Iterable[Snapshot], enabled: bool) -> Iterator[Snapshot]:
     if not enabled:
         yield from snapshots
@@ -201,8 +197,7 @@ def coarse_grain(
         sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, scheduler=scheduler,
                                 exclude_fixed=exclude_fixed)
         return Fields(sums, mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis,
-                      n_snapshots=1, metadata={**_metadata(snap), "fixed_particles": parallel.fixed_particles_label(exclude_fixed)},
-                      **common)
+                      n_snapshots=1, metadata=parallel.snapshot_metadata(snap, exclude_fixed), **common)
 
     if isinstance(snapshot_or_iterable, str | bytes) or not isinstance(snapshot_or_iterable, Iterable):
         raise ParameterError("coarse_grain takes a Snapshot or an iterable of Snapshots "

@@ -29,6 +29,7 @@ FloatArray = NDArray[np.float64]
 
 __all__ = ["TimeAverager"]
 
+
 @njit(cache=True)
 def _welford(x: FloatArray, mean: FloatArray, m2: FloatArray, n: float) -> None:
     """Welford's update with one more sample ``x`` (the n-th), in one pass and in place (no fastmath:

@@ -278,8 +278,10 @@ def fixed_particles_label(exclude_fixed: bool) -> str:
     return "boundary (excluded)" if exclude_fixed else "particles"
 
 
-def _metadata(snap: Snapshot) -> dict[str, Any]:
-    return {"source": snap.source, "format": snap.format}
+def snapshot_metadata(snap: Snapshot, exclude_fixed: bool) -> dict[str, Any]:
+    """The metadata a snapshot gives its fields: source, format and how fixed particles were treated (a new
+    dict, no reference to the snapshot)."""
+    return {"source": snap.source, "format": snap.format, "fixed_particles": fixed_particles_label(exclude_fixed)}
 
 
 def _accumulate(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, contacts: str, sign: str,
@@ -297,8 +299,7 @@ def _accumulate(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, cont
         if not isinstance(snap, Snapshot):
             raise ParameterError(f"the series holds a {type(snap).__name__}, not a Snapshot")
         if avg is None:
-            meta = _metadata(snap)  # keep no reference to the snapshot itself (bounded memory)
-            meta["fixed_particles"] = fixed_particles_label(exclude_fixed)
+            meta = snapshot_metadata(snap, exclude_fixed)  # no reference to the snapshot (bounded memory)
             avg = TimeAverager(mesh.n_cells, dim=snap.dim, empty_axis=snap.empty_axis, sign=sign, names=names)
         if grid is not None and running is not None:
             if snap.dim != avg.dim:

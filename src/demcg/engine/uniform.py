@@ -1165,10 +1165,11 @@ def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int
                     for k in range(3):
                         a[k] = a0[mm, k] + shift[r, k]
                         e[k] = e0[mm, k]
-                    if fast_gauss and e[0] * e[0] + e[1] * e[1] + e[2] * e[2] > 1e-24 * p[2] * p[2]:
+                    l2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+                    if fast_gauss and l2 > 1e-24 * p[2] * p[2]:
                         for k in range(vals.shape[1]):
                             v[k] = vals[mm, k]
-                        if D == 3 and use_poly and e[0] * e[0] + e[1] * e[1] + e[2] * e[2] >= lmin2:
+                        if D == 3 and use_poly and l2 >= lmin2:
                             _seg_gauss_point3(a, e, v, accf, nch, ch0, glo, gh, gn, p, inv_vavg, cf, ibuf, DN, Q2,
                                               W, runs)
                         elif D == 3:
