@@ -6,6 +6,7 @@ The public API::
     for snap in demcg.read_series("case", times="all"): ...
     grid = demcg.UniformGrid(lower, upper, shape, average=("x", "z"))
     fields = demcg.coarse_grain(snap, grid, demcg.Gaussian(width=0.005))
+    for f in demcg.time_smooth(demcg.read_series("case"), grid, kernel, width=0.05, every=0.01): ...
     ds = fields.to_xarray()
 
 Units are SI throughout; stress is the Cauchy stress (tension-positive) unless ``sign="compression"``.
@@ -13,7 +14,7 @@ Units are SI throughout; stress is the Cauchy stress (tension-positive) unless `
 
 from __future__ import annotations
 
-from .api import coarse_grain
+from .api import coarse_grain, time_smooth
 from .errors import DemcgError, InputError, ParameterError
 from .fields import Fields
 from .grid import UniformGrid
@@ -36,6 +37,7 @@ __all__ = [
     "read_series",
     "list_times",
     "coarse_grain",
+    "time_smooth",
     "Fields",
     "UniformGrid",
     "Mesh",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Sized
+from collections.abc import Callable, Iterable, Iterator, Sequence, Sized
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
@@ -15,7 +15,7 @@ from .snapshot import Snapshot
 if TYPE_CHECKING:
     from .meshes import MeshBase
 
-__all__ = ["coarse_grain", "CONTACT_MODES", "SCHEDULERS"]
+__all__ = ["coarse_grain", "time_smooth", "CONTACT_MODES", "SCHEDULERS"]
 
 #: contact attributions understood by the meshes' ``deposit``
 CONTACT_MODES: tuple[str, ...] = ("line", "contact_point", "particles")
@@ -212,3 +212,115 @@ def coarse_grain(
                                           on_snapshot=step, exclude_fixed=exclude_fixed)
     return Fields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
                   n_snapshots=avg.n, se=avg.standard_errors(), metadata=meta, **common)
+
+
+def time_smooth(
+    snapshots: Iterable[Snapshot],
+    mesh: MeshBase,
+    kernel: Any,
+    width: float,
+    *,
+    times: Sequence[float] | None = None,
+    every: float | None = None,
+    start: float | None = None,
+    cutoff: float = 3.0,
+    fields: str | Iterable[str] | None = None,
+    contacts: str = "line",
+    sign: str = "tension",
+    progress: bool = False,
+    exclude_fixed: bool = False,
+) -> Iterator[Fields]:
+    """Coarse-grain a series in space and smooth it in time with a Gaussian: one :class:`Fields` per output time.
+
+    The fields at output time t come from the Gaussian-weighted mean of the snapshots' sums,
+    ``w_s = exp(-(t_s - t)^2 / (2 width^2))`` for ``|t_s - t| <= cutoff * width``, normalised over the
+    snapshots in that window (MercuryCG's ``-timesmooth``; see :class:`~demcg.averaging.TimeSmoother`).
+    One pass over the series in time order, the next snapshot read while the current one is deposited.
+
+    Parameters
+    ----------
+    snapshots:
+        The series in time order (e.g. ``demcg.read_series(case, "all")``).
+    mesh, kernel, fields, contacts, sign, progress, exclude_fixed:
+        As for :func:`coarse_grain`.
+    width:
+        Standard deviation of the Gaussian in time [s].
+    times, every, start:
+        Output times [s]: ``times``, or ``start + k every`` (``start``: the first snapshot's time by
+        default) up to the last snapshot's time. Neither: the snapshots' own times (a list, tuple or
+        :class:`~demcg.parallel.SnapshotSeries` only, whose times are known before reading).
+    cutoff:
+        Window half-width in units of ``width`` (default 3, as MercuryCG).
+
+    Returns
+    -------
+    Iterator[Fields]
+        In time order, each as soon as no later snapshot can change it. No standard errors; the metadata
+        records the smoothing (``time_smoothing``, ``smoothing_width``, ``smoothing_cutoff``) and the
+        snapshot times and normalised weights that entered (``smoothing_times``, ``smoothing_weights``).
+        Output times with no snapshot within the cutoff give no fields.
+    """
+    from .averaging import TimeSmoother
+
+    names = check_names(fields)
+    check_sign(sign)
+    if contacts not in CONTACT_MODES:
+        raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
+    if exclude_fixed and not isinstance(mesh, UniformGrid):
+        raise ParameterError(f"exclude_fixed needs a UniformGrid mesh, not a {type(mesh).__name__}")
+    if not callable(getattr(mesh, "deposit", None)):
+        raise ParameterError(f"mesh must be a demcg mesh (UniformGrid, Mesh, OpenFOAMMesh), got {type(mesh).__name__}")
+    if isinstance(snapshots, Snapshot | str | bytes) or not isinstance(snapshots, Iterable):
+        raise ParameterError("time_smooth takes an iterable of Snapshots in time order "
+                             f"(e.g. demcg.read_series(...)), got {type(snapshots).__name__}")
+    if times is None and every is None:
+        if isinstance(snapshots, list | tuple):
+            times = [float(s.time) for s in snapshots]
+        elif isinstance(snapshots, parallel.SnapshotSeries):
+            times = list(snapshots.times)
+        else:
+            raise ParameterError("give the output times (times=[...] or every=DT): this series' times are "
+                                 "not known before it is read")
+    smoother = TimeSmoother(mesh.n_cells, width, times=times, every=every, start=start, cutoff=cutoff)
+    total = len(snapshots) if isinstance(snapshots, Sized) else None
+    lazy = not isinstance(snapshots, list | tuple)
+    common = {"kernel": kernel, "sign": sign, "contacts": _effective_contacts(kernel, contacts),
+              "variables": names}
+    info = {"time_smoothing": f"gaussian, width {smoother.width:g} s, cut at {smoother.cutoff:g} widths, "
+                              "weights normalised over the snapshots in the window",
+            "smoothing_width": smoother.width, "smoothing_cutoff": smoother.cutoff}
+
+    def run() -> Iterator[Fields]:
+        meta: dict[str, Any] = {}
+        dim: tuple[int, int | None] | None = None
+
+        def emit(outs: list[Any]) -> Iterator[Fields]:
+            assert dim is not None
+            for sm in outs:
+                md = {**meta, **info, "smoothing_times": list(sm.times), "smoothing_weights": list(sm.weights)}
+                yield Fields(sm.sums, mesh, times=(sm.time,), dim=dim[0], empty_axis=dim[1],
+                             n_snapshots=len(sm.times), metadata=md, **common)
+
+        src = _checked(parallel.prefetched(snapshots) if lazy else snapshots, mesh, kernel)
+        with _progress_bar(progress, total) as step:
+            for snap in src:
+                if not isinstance(snap, Snapshot):
+                    raise ParameterError(f"the series holds a {type(snap).__name__}, not a Snapshot")
+                if dim is None:
+                    dim = (snap.dim, snap.empty_axis if snap.dim == 2 else None)
+                    meta = parallel.snapshot_metadata(snap, exclude_fixed)
+                elif (snap.dim, snap.empty_axis if snap.dim == 2 else None) != dim:
+                    raise ParameterError(f"cannot smooth a {snap.dim}-D snapshot with {dim[0]}-D ones")
+                t = float(snap.time)
+                sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, exclude_fixed=exclude_fixed)
+                del snap
+                outs = smoother.add(sums, t)
+                del sums
+                if step is not None:
+                    step(t)
+                yield from emit(outs)
+        if dim is None:
+            raise ParameterError("no snapshots to coarse-grain (the series is empty)")
+        yield from emit(smoother.finish())
+
+    return run()

@@ -1,4 +1,5 @@
-"""Streaming time (or ensemble) averages of coarse-grained fields, with standard errors.
+"""Streaming time (or ensemble) averages of coarse-grained fields, with standard errors, and Gaussian
+smoothing in time (:class:`TimeSmoother`).
 
 :class:`TimeAverager` takes one :class:`~demcg.engine.sums.Sums` per snapshot and holds only
 
@@ -14,7 +15,9 @@ the standard errors are NaN (undefined), never 0.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,7 +30,7 @@ from .fields import check_names, check_sign, derive
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["TimeAverager"]
+__all__ = ["SmoothedSums", "TimeAverager", "TimeSmoother"]
 
 
 @njit(cache=True)
@@ -162,3 +165,150 @@ class TimeAverager:
     def state(self) -> dict[str, Any]:
         """A summary (number of snapshots and times) for metadata."""
         return {"n_snapshots": self.n, "times": list(self.times)}
+
+
+@dataclass(frozen=True)
+class SmoothedSums:
+    """One output of a :class:`TimeSmoother`: the Gaussian-weighted mean of the snapshots' sums at ``time``."""
+
+    #: output time [s]
+    time: float
+    #: sum_s w_s S_s / sum_s w_s
+    sums: Sums
+    #: times [s] of the snapshots that entered, in order
+    times: tuple[float, ...]
+    #: their normalised weights (they add up to 1)
+    weights: tuple[float, ...]
+
+
+class TimeSmoother:
+    """Gaussian smoothing in time of per-snapshot sums, in one pass over a series in time order.
+
+    The output at time t is the weighted mean ``sum_s w_s S_s / sum_s w_s`` of the snapshots' sums S_s,
+    ``w_s = exp(-(t_s - t)^2 / (2 width^2))`` for ``|t_s - t| <= cutoff * width``: MercuryCG's
+    ``-timesmooth``, a discrete normalised Gaussian in time (near the ends of a series it is one-sided,
+    not biased towards zero). Fields are derived from the smoothed sums, as for a time average.
+
+    Output times: ``times`` (increasing), or ``start + k * every`` (``start`` defaults to the first
+    snapshot's time) up to the last snapshot's time. An output time with no snapshot within the cutoff
+    gives no output; :attr:`skipped` lists those.
+
+    Memory: one accumulator (one :class:`Sums`) for each output time whose window is open, about
+    ``2 cutoff width / every + 1`` of them.
+
+    Parameters
+    ----------
+    n_cells:
+        Number of evaluation points of the mesh.
+    width:
+        Standard deviation of the Gaussian in time [s].
+    times:
+        Output times [s], strictly increasing (or give ``every``).
+    every, start:
+        Output interval [s] and first output time [s] (default: the first snapshot's time).
+    cutoff:
+        Window half-width in widths (default 3, as MercuryCG).
+    """
+
+    def __init__(
+        self,
+        n_cells: int,
+        width: float,
+        *,
+        times: Sequence[float] | None = None,
+        every: float | None = None,
+        start: float | None = None,
+        cutoff: float = 3.0,
+    ) -> None:
+        width, cutoff = float(width), float(cutoff)
+        if not (np.isfinite(width) and width > 0):
+            raise ParameterError(f"the time-smoothing width must be a positive time in s, got {width!r}")
+        if not (np.isfinite(cutoff) and cutoff > 0):
+            raise ParameterError(f"the time-smoothing cutoff must be a positive number of widths, got {cutoff!r}")
+        if (times is None) == (every is None):
+            raise ParameterError("give the output times: times=[...] or every=DT (not both)")
+        self._times: list[float] | None = None
+        if times is not None:
+            tt = np.asarray(times, dtype=np.float64).reshape(-1)
+            if tt.size == 0 or not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0):
+                raise ParameterError("the output times must be finite and strictly increasing")
+            self._times = [float(t) for t in tt]
+        if every is not None:
+            every = float(every)
+            if not (np.isfinite(every) and every > 0):
+                raise ParameterError(f"the output interval must be a positive time in s, got {every!r}")
+        self.n_cells = int(n_cells)
+        self.width = width
+        self.cutoff = cutoff
+        self.every = every
+        self.start = None if start is None else float(start)
+        #: output times that had no snapshot within the cutoff
+        self.skipped: list[float] = []
+        self._reach = cutoff * width
+        self._k = 0  # next output time to open
+        self._open: list[tuple[float, Sums, list[float], list[float]]] = []
+        self._last: float | None = None
+
+    @property
+    def n_open(self) -> int:
+        """Output times whose window is open (the accumulators held now)."""
+        return len(self._open)
+
+    def _time(self, k: int) -> float | None:
+        if self._times is not None:
+            return self._times[k] if k < len(self._times) else None
+        assert self.start is not None and self.every is not None
+        return self.start + k * self.every
+
+    def _close(self, entry: tuple[float, Sums, list[float], list[float]]) -> SmoothedSums | None:
+        t, acc, ts, ws = entry
+        total = float(np.sum(ws))
+        if not ws or total <= 0.0:
+            self.skipped.append(t)
+            return None
+        return SmoothedSums(t, acc.scaled(1.0 / total), tuple(ts), tuple(float(w) / total for w in ws))
+
+    def add(self, sums: Sums, time: float) -> list[SmoothedSums]:
+        """Add one snapshot's sums; return the outputs that no later snapshot can change (in time order)."""
+        t = float(time)
+        if not np.isfinite(t):
+            raise ParameterError(f"snapshot time must be finite, got {time!r}")
+        if self._last is not None and t < self._last:
+            raise ParameterError(f"time smoothing needs the snapshots in time order: {t:g} s after {self._last:g} s")
+        if sums.n_cells != self.n_cells:
+            raise ParameterError(f"sums have {sums.n_cells} cells, the smoothing has {self.n_cells}")
+        self._last = t
+        if self.start is None:
+            self.start = t
+        done = [e for e in self._open if e[0] + self._reach < t]
+        self._open = [e for e in self._open if e[0] + self._reach >= t]
+        while (tk := self._time(self._k)) is not None and tk <= t + self._reach:
+            self._k += 1
+            if tk + self._reach < t:  # its window closed before any snapshot reached it
+                self.skipped.append(tk)
+                continue
+            self._open.append((tk, Sums.zeros(self.n_cells), [], []))
+        for tk, acc, ts, ws in self._open:
+            w = math.exp(-0.5 * ((t - tk) / self.width) ** 2) if abs(t - tk) <= self._reach else 0.0
+            if w > 0.0:
+                for name, v in sums.as_dict().items():
+                    getattr(acc, name)[...] += w * v
+                ts.append(t)
+                ws.append(w)
+        return [s for s in map(self._close, done) if s is not None]
+
+    def finish(self) -> list[SmoothedSums]:
+        """The remaining outputs, up to the last snapshot's time (in time order)."""
+        last = self._last
+        out: list[SmoothedSums] = []
+        for e in self._open:
+            # every=: outputs up to the last snapshot's time (as MercuryCG); explicit times: all of them
+            if self._times is None and last is not None and e[0] > last + 1e-12 * max(1.0, abs(last)):
+                continue
+            if (sm := self._close(e)) is not None:
+                out.append(sm)
+        self._open = []
+        if self._times is not None:  # output times never reached by a snapshot
+            self.skipped.extend(self._times[self._k:])
+            self._k = len(self._times)
+        return out
