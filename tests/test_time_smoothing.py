@@ -9,9 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import pyvista as pv
 
 import demcg
 from demcg.averaging import TimeSmoother
+from demcg.cli import main
 from demcg.engine.sums import Sums
 from demcg.errors import ParameterError
 from test_fields import BoxMesh
@@ -167,3 +169,27 @@ def test_demo_case_equals_the_weighted_mean_of_per_snapshot_sums() -> None:
             assert scale > 0
             assert np.abs(f.sums.as_dict()[name] - r).max() <= 1e-12 * scale, name
         assert f.metadata["format"] == "openfoam"
+
+
+def test_cli_writes_one_vtk_file_per_smoothed_time(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "ts"
+    rc = main(["fields", str(DEMO), "--grid", "1x20x1", "--average", "x,z", "-w", "1d", "-t", "all",
+               "--time-smooth", "0.3", "-o", str(out), "-q"])
+    assert rc == 0
+    times = demcg.list_times(DEMO)
+    files = sorted(out.glob("fields_*.vti"))
+    assert len(files) == len(times)
+    ds = pv.read(files[-1])
+    assert "gaussian, width 0.3 s" in str(ds.field_data["time_smoothing"][0])
+    assert float(ds.field_data["smoothing_width"][0]) == 0.3
+    assert float(ds.field_data["times"][0]) == pytest.approx(times[-1])
+    assert (out / "fields.pvd").read_text().count("<DataSet") == len(times)
+    capsys.readouterr()
+    for extra in (["--time-average"], ["--scheduler", "threads"], ["--smooth-every", "-1"]):
+        rc = main(["fields", str(DEMO), "--grid", "1x20x1", "--average", "x,z", "-w", "1d", "--time-smooth", "0.3",
+                   "-o", str(tmp_path / "bad"), *extra])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and err.startswith("error: ") and len(err.splitlines()) == 1, (extra, err)
+    assert not (tmp_path / "bad").exists()
+    rc = main(["fields", str(DEMO), "--grid", "1x20x1", "-w", "1d", "--smooth-every", "0.1", "-o", str(tmp_path / "b")])
+    assert rc == 2 and "--smooth-every needs --time-smooth" in capsys.readouterr().err

@@ -269,6 +269,10 @@ _RESUME_HELP = ("Continue an interrupted series: keep the per-time files already
                 "(complete, same mesh/kernel/contacts/sign), compute only the missing times.")
 _NO_SE_HELP = ("Time averages without standard errors (no per-snapshot derivation of the fields: faster, "
                "as MercuryCG's -timeaverage).")
+_SMOOTH_HELP = ("Smooth in time with a Gaussian of this standard deviation in s (MercuryCG's -timesmooth): one "
+                "VTK file per output time, from the weighted mean over the snapshots within 3 widths.")
+_EVERY_HELP = ("With --time-smooth: output every DT s from the first selected time (default: at the selected "
+               "snapshot times).")
 _FIXED_HELP = ("Fixed particles (e.g. a MercuryDPM rough base) as a boundary, as MercuryCG: out of the particle "
                "fields, their contacts count as wall contacts (uniform grids only).")
 _WIDTH_HELP = ("Kernel width in metres (Gaussian standard deviation; Lucy/linear/top-hat radius), "
@@ -299,6 +303,8 @@ def fields_command(
     resume: bool = typer.Option(False, "--resume", help=_RESUME_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
+    time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
+    smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
 ) -> None:
     """Coarse-grain a DEM case into VTK fields: one file per time plus a .pvd, or one time average.
 
@@ -314,6 +320,18 @@ def fields_command(
     names = check_names(select)
     if resume and (time_average or output.suffix.lower() == ".nc"):
         raise ParameterError("--resume applies to per-time VTK series (not to --time-average or a .nc file)")
+    if time_smooth is None and smooth_every is not None:
+        raise ParameterError("--smooth-every needs --time-smooth WIDTH")
+    if time_smooth is not None:
+        if not (np.isfinite(time_smooth) and time_smooth > 0):
+            raise ParameterError(f"--time-smooth must be a positive width in s, got {time_smooth:g}")
+        if smooth_every is not None and not (np.isfinite(smooth_every) and smooth_every > 0):
+            raise ParameterError(f"--smooth-every must be a positive interval in s, got {smooth_every:g}")
+        clash = [o for o, on in (("--time-average", time_average), ("--resume", resume),
+                                 ("--scheduler", scheduler is not None), ("a .nc output", output.suffix.lower() == ".nc"))
+                 if on]
+        if clash:
+            raise ParameterError(f"--time-smooth writes a VTK series, serially: not with {', '.join(clash)}")
     n_targets = sum([grid is not None, mesh is not None, of_mesh])
     if n_targets != 1:
         raise ParameterError("give exactly one of --grid NXxNYxNZ, --mesh FILE or --openfoam-mesh")
@@ -340,6 +358,10 @@ def fields_command(
         target = openfoam_mesh(case)
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
+    if time_smooth is not None:
+        out_times = None if smooth_every is not None else readers.select_times(readers.list_times(case), times, case)
+        _smoothed_output(series, target, kern, output, quiet, kw, time_smooth, smooth_every, out_times)
+        return
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
         _fields_output(series, target, kern, output, time_average, quiet, kw, resume)
 
@@ -382,6 +404,27 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
         _echo(f"wrote {paths[-1]}", quiet)
     pvd = write_pvd(paths, tlist, output / "fields.pvd")
     _echo(f"wrote {pvd} ({len(paths)} times)", quiet)
+
+
+def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: bool, kw: dict[str, Any],
+                     width: float, every: float | None, out_times: list[float] | None) -> None:
+    from ..api import time_smooth
+    from ..writers.vtk import write_pvd
+
+    opts = {k: v for k, v in kw.items() if k != "standard_errors"}
+    smoothed = time_smooth(series, target, kern, width, times=out_times, every=every, progress=not quiet, **opts)
+    output.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    tlist: list[float] = []
+    for f in smoothed:
+        t = f.times[0]
+        paths.append(f.to_vtk(output / f"fields_{_time_label(t)}"))
+        tlist.append(t)
+        _echo(f"wrote {paths[-1]} ({f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
+    if not paths:
+        raise ParameterError(f"no output time has a snapshot within {3 * width:g} s (3 widths)")
+    pvd = write_pvd(paths, tlist, output / "fields.pvd")
+    _echo(f"wrote {pvd} ({len(paths)} smoothed times, Gaussian width {width:g} s)", quiet)
 
 
 def profile_command(
