@@ -16,6 +16,7 @@ from demcg.averaging import TimeSmoother
 from demcg.cli import main
 from demcg.engine.sums import Sums
 from demcg.errors import ParameterError
+from demcg.writers.csv import read_csv
 from test_fields import BoxMesh
 
 DEMO = Path(demcg.__file__).parent / "data" / "demo_chute"
@@ -193,3 +194,27 @@ def test_cli_writes_one_vtk_file_per_smoothed_time(tmp_path: Path, capsys: pytes
     assert not (tmp_path / "bad").exists()
     rc = main(["fields", str(DEMO), "--grid", "1x20x1", "-w", "1d", "--smooth-every", "0.1", "-o", str(tmp_path / "b")])
     assert rc == 2 and "--smooth-every needs --time-smooth" in capsys.readouterr().err
+
+
+def test_cli_profile_writes_one_block_of_rows_per_smoothed_time(tmp_path: Path) -> None:
+    import pandas as pd
+
+    out = tmp_path / "smooth.csv"
+    assert main(["profile", str(DEMO), "--axis", "y", "--bins", "12", "-w", "1d", "-t", "all", "--time-smooth", "0.3",
+                 "--smooth-every", "0.5", "-o", str(out), "-q"]) == 0
+    table = pd.read_csv(out, comment="#")
+    first = demcg.read(DEMO, time="latest")
+    grid = demcg.UniformGrid(first.lower, first.upper, (1, 12, 1), average=("x", "z"))
+    kern = demcg.Gaussian(float(first.particles.diameter.mean()))
+    api = list(demcg.time_smooth(demcg.read_series(DEMO, "all"), grid, kern, 0.3, every=0.5))
+    assert len(api) >= 2
+    np.testing.assert_allclose(np.unique(table["time"]), [f.times[0] for f in api], rtol=1e-14)
+    for f in api:
+        rows = table[np.isclose(table["time"], f.times[0], rtol=1e-14)]
+        assert len(rows) == 12
+        np.testing.assert_allclose(rows["y"], grid.centers()[:, 1], rtol=1e-14)
+        for col, name, k in (("rho", "rho", None), ("u_x", "u", 0), ("sigma_c_yy", "sigma_c", (1, 1))):
+            ref = f[name] if k is None else f[name][(slice(None), *np.atleast_1d(k))]
+            np.testing.assert_allclose(rows[col], ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+    meta = read_csv(out)[1]
+    assert meta["times"].count(",") == len(api) - 1 and "width 0.3 s" in meta["time_smoothing"]

@@ -271,6 +271,8 @@ _NO_SE_HELP = ("Time averages without standard errors (no per-snapshot derivatio
                "as MercuryCG's -timeaverage).")
 _SMOOTH_HELP = ("Smooth in time with a Gaussian of this standard deviation in s (MercuryCG's -timesmooth): one "
                 "VTK file per output time, from the weighted mean over the snapshots within 3 widths.")
+_SMOOTH_PROFILE_HELP = ("Smooth in time with a Gaussian of this standard deviation in s (MercuryCG's -timesmooth): "
+                        "one profile per output time, with a leading time column.")
 _EVERY_HELP = ("With --time-smooth: output every DT s from the first selected time (default: at the selected "
                "snapshot times).")
 _FIXED_HELP = ("Fixed particles (e.g. a MercuryDPM rough base) as a boundary, as MercuryCG: out of the particle "
@@ -320,18 +322,9 @@ def fields_command(
     names = check_names(select)
     if resume and (time_average or output.suffix.lower() == ".nc"):
         raise ParameterError("--resume applies to per-time VTK series (not to --time-average or a .nc file)")
-    if time_smooth is None and smooth_every is not None:
-        raise ParameterError("--smooth-every needs --time-smooth WIDTH")
-    if time_smooth is not None:
-        if not (np.isfinite(time_smooth) and time_smooth > 0):
-            raise ParameterError(f"--time-smooth must be a positive width in s, got {time_smooth:g}")
-        if smooth_every is not None and not (np.isfinite(smooth_every) and smooth_every > 0):
-            raise ParameterError(f"--smooth-every must be a positive interval in s, got {smooth_every:g}")
-        clash = [o for o, on in (("--time-average", time_average), ("--resume", resume),
-                                 ("--scheduler", scheduler is not None), ("a .nc output", output.suffix.lower() == ".nc"))
-                 if on]
-        if clash:
-            raise ParameterError(f"--time-smooth writes a VTK series, serially: not with {', '.join(clash)}")
+    _check_smoothing(time_smooth, smooth_every, [("--time-average", time_average), ("--resume", resume),
+                                                 ("--scheduler", scheduler is not None),
+                                                 ("a .nc output", output.suffix.lower() == ".nc")])
     n_targets = sum([grid is not None, mesh is not None, of_mesh])
     if n_targets != 1:
         raise ParameterError("give exactly one of --grid NXxNYxNZ, --mesh FILE or --openfoam-mesh")
@@ -359,8 +352,8 @@ def fields_command(
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
     if time_smooth is not None:
-        out_times = None if smooth_every is not None else readers.select_times(readers.list_times(case), times, case)
-        _smoothed_output(series, target, kern, output, quiet, kw, time_smooth, smooth_every, out_times)
+        _smoothed_output(series, target, kern, output, quiet, kw, time_smooth, smooth_every,
+                         _smoothing_times(case, times, smooth_every))
         return
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
         _fields_output(series, target, kern, output, time_average, quiet, kw, resume)
@@ -406,6 +399,26 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
     _echo(f"wrote {pvd} ({len(paths)} times)", quiet)
 
 
+def _check_smoothing(width: float | None, every: float | None, clashes: list[tuple[str, bool]]) -> None:
+    """``--time-smooth`` / ``--smooth-every``: values, and the options they cannot be combined with."""
+    if width is None:
+        if every is not None:
+            raise ParameterError("--smooth-every needs --time-smooth WIDTH")
+        return
+    if not (np.isfinite(width) and width > 0):
+        raise ParameterError(f"--time-smooth must be a positive width in s, got {width:g}")
+    if every is not None and not (np.isfinite(every) and every > 0):
+        raise ParameterError(f"--smooth-every must be a positive interval in s, got {every:g}")
+    clash = [name for name, on in clashes if on]
+    if clash:
+        raise ParameterError(f"--time-smooth runs serially, one output per time: not with {', '.join(clash)}")
+
+
+def _smoothing_times(case: Path, times: str, every: float | None) -> list[float] | None:
+    """The output times of ``--time-smooth``: the selected snapshot times unless ``--smooth-every``."""
+    return None if every is not None else readers.select_times(readers.list_times(case), times, case)
+
+
 def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: bool, kw: dict[str, Any],
                      width: float, every: float | None, out_times: list[float] | None) -> None:
     from ..api import time_smooth
@@ -445,10 +458,13 @@ def profile_command(
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
+    time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_PROFILE_HELP),
+    smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
 
-    With several times the profile is their time average, with ``_se`` standard-error columns.
+    With several times the profile is their time average, with ``_se`` standard-error columns. With
+    ``--time-smooth`` it is one profile per output time in one CSV, a ``time`` column first.
     """
     from ..api import coarse_grain
     from ..fields import check_names, check_sign
@@ -458,6 +474,7 @@ def profile_command(
     ax = parse_axis(axis)
     if bins <= 0:
         raise ParameterError(f"--bins must be a positive number of bins, got {bins}")
+    _check_smoothing(time_smooth, smooth_every, [("--scheduler", scheduler is not None)])
     if range_ is not None and not (np.isfinite(range_[0]) and np.isfinite(range_[1]) and range_[1] > range_[0]):
         raise ParameterError(f"--range must be LO HI with LO < HI, got {range_[0]:g} {range_[1]:g}")
     if width is not None and not re.fullmatch(r"\s*[0-9.eE+-]*\s*[dD]\s*", width):
@@ -477,6 +494,18 @@ def profile_command(
     target = uniform_grid(first, lo, hi, (counts[0], counts[1], counts[2]), others)
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
+    if time_smooth is not None:
+        from ..api import time_smooth as smooth
+        from ..writers.csv import write_series
+
+        opts = {k: v for k, v in kw.items() if k != "standard_errors"}
+        outs = list(smooth(series, target, kern, time_smooth, times=_smoothing_times(case, times, smooth_every),
+                           every=smooth_every, progress=not quiet, **opts))
+        if not outs:
+            raise ParameterError(f"no output time has a snapshot within {3 * time_smooth:g} s (3 widths)")
+        path = write_series(outs, output)
+        _echo(f"wrote {path} ({bins} bins, {len(outs)} smoothed times, Gaussian width {time_smooth:g} s)", quiet)
+        return
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
         if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
             f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)

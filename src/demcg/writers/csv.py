@@ -25,6 +25,7 @@ comment line for the column names).
 from __future__ import annotations
 
 import io
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
@@ -37,7 +38,7 @@ from .atomic import atomic_open
 if TYPE_CHECKING:
     from ..fields import Fields
 
-__all__ = ["write_fields", "write_table", "read_csv", "columns"]
+__all__ = ["write_fields", "write_series", "write_table", "read_csv", "columns"]
 
 _XYZ = ("x", "y", "z")
 
@@ -102,6 +103,27 @@ def write_table(path: str | Path, cols: list[tuple[str, NDArray[Any], str]], met
 def write_fields(fields: Fields, path: str | Path, precision: int = 15) -> Path:
     """Write ``fields`` as CSV (see the module doc); ``precision`` significant digits."""
     return write_table(path, columns(fields), fields.attrs, precision)
+
+
+def write_series(series: Sequence[Fields], path: str | Path, precision: int = 15) -> Path:
+    """Write several fields on one mesh (e.g. the outputs of :func:`demcg.time_smooth`) as one CSV in long
+    format: a ``time`` column [s] first, then the columns of :func:`write_fields`, one block of rows per
+    output time. The metadata are the first output's, with ``times`` the output times and ``n_snapshots``
+    the number of snapshots behind each output."""
+    if not series:
+        raise ValueError("write_series needs at least one Fields")
+    per = [columns(f) for f in series]
+    names = [c for c, _, _ in per[0]]
+    if any([c for c, _, _ in cols] != names for cols in per):
+        raise ValueError("write_series needs fields with the same columns")
+    cols: list[tuple[str, NDArray[Any], str]] = [
+        ("time", np.concatenate([np.full(f.mesh.n_cells, f.times[-1]) for f in series]), "s")]
+    for k, (name, _, unit) in enumerate(per[0]):
+        cols.append((name, np.concatenate([c[k][1] for c in per]), unit))
+    meta = {k: v for k, v in series[0].attrs.items() if k not in ("smoothing_times", "smoothing_weights")}
+    meta["times"] = [f.times[-1] for f in series]
+    meta["n_snapshots"] = [f.n_snapshots for f in series]
+    return write_table(path, cols, meta, precision)
 
 
 def read_csv(path: str | Path) -> tuple[dict[str, NDArray[np.float64]], dict[str, str]]:
