@@ -9,7 +9,15 @@ from matplotlib.image import imread
 
 from demcg.analysis.fits import bagnold, fit_bagnold, fit_janssen, fit_mui, fit_phi_i, janssen, mu_of_i
 from demcg.errors import ParameterError
-from demcg.plots import field_label, plot_bagnold, plot_map, plot_mui, plot_pressure
+from demcg.plots import (
+    field_label,
+    plot_bagnold,
+    plot_map,
+    plot_mui,
+    plot_pressure,
+    plot_profile,
+    plot_space_time,
+)
 
 
 def assert_nontrivial_png(path, min_bytes=15_000):
@@ -99,3 +107,17 @@ def test_field_labels_carry_units():
     assert field_label("sigma_c_yy") == r"$\sigma^c_{yy}$ [Pa]"
     assert field_label("u_x") == "$u_{x}$ [m/s]"
     assert field_label("rho") == r"$\rho$ [kg/m$^3$]"
+
+
+def test_plot_profile_and_space_time(tmp_path):
+    y = np.linspace(0.0025, 0.1275, 26)
+    u = 27.6 * (0.13**1.5 - (0.13 - y) ** 1.5)  # a Bagnold profile (synthetic)
+    assert_nontrivial_png(plot_profile(tmp_path / "p.png", y, u, se=0.02 * u, name="u_x", title="synthetic"))
+    t = np.linspace(3.0, 5.0, 9)
+    field = np.outer(1.0 + 0.1 * np.sin(3 * t), u)  # (times, positions)
+    assert_nontrivial_png(plot_space_time(tmp_path / "st.png", t, y, field, name="u_x"), min_bytes=10_000)
+    with pytest.raises(ParameterError, match="positions"):
+        plot_profile(tmp_path / "bad.png", y, u[:-1])
+    with pytest.raises(ParameterError, match="expected"):
+        plot_space_time(tmp_path / "bad.png", t, y, field.T)
+    assert not (tmp_path / "bad.png").exists()

@@ -218,3 +218,29 @@ def test_cli_profile_writes_one_block_of_rows_per_smoothed_time(tmp_path: Path) 
             np.testing.assert_allclose(rows[col], ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
     meta = read_csv(out)[1]
     assert meta["times"].count(",") == len(api) - 1 and "width 0.3 s" in meta["time_smoothing"]
+
+
+def test_cli_profile_plots_and_a_bad_plot_field_writes_nothing(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    from demcg.cli.fields import _plot_column
+
+    args = ["profile", str(DEMO), "--axis", "y", "--bins", "30", "-w", "1d", "-t", "all", "-q"]
+    assert main([*args, "-o", str(tmp_path / "a.csv"), "--plot", str(tmp_path / "a.png")]) == 0
+    assert main([*args, "--time-smooth", "0.3", "-o", str(tmp_path / "s.csv"), "--plot", str(tmp_path / "s.png"),
+                 "--plot-field", "p"]) == 0
+    for name in ("a.png", "s.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    capsys.readouterr()
+    assert main([*args, "-o", str(tmp_path / "b.csv"), "--plot", str(tmp_path / "b.png"), "--plot-field", "u_q"]) == 2
+    err = capsys.readouterr().err
+    assert "--plot-field 'u_q' is not a column" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "b.csv").exists() and not (tmp_path / "b.png").exists()
+    # velocities are left blank (NaN) where there is no mass; densities are drawn as they are
+    first = demcg.read(DEMO, time="latest")
+    grid = demcg.UniformGrid(first.lower, first.upper, (1, 30, 1), average=("x", "z"))
+    f = demcg.coarse_grain(first, grid, demcg.Gaussian(float(first.particles.diameter.mean())))
+    empty = ~np.asarray(f["occupied"], bool)
+    assert empty.any() and not empty.all()
+    u = _plot_column(f, "u_x")[0]
+    assert np.isnan(u[empty]).all() and np.array_equal(u[~empty], f["u"][~empty, 0])
+    np.testing.assert_array_equal(_plot_column(f, "rho")[0], f["rho"])

@@ -4,6 +4,9 @@
 * :func:`plot_pressure`: pressure against depth with the hydrostatic and Janssen laws (Fig. 4b).
 * :func:`plot_map`: 2-D maps of fields on a (x, y) grid (Figs. 3a, 4a).
 * :func:`plot_mui`: mu(I) (and phi(I)) with their fits.
+* :func:`plot_profile`: one field along a profile axis, with its standard-error band.
+* :func:`plot_space_time`: one field of a series of profiles (e.g. :func:`demcg.time_smooth`) as a
+  time x position colour map.
 
 Each function writes a PNG (temporary file in the same folder, then ``os.replace``) and returns its path.
 The figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, so no pyplot state and
@@ -27,7 +30,8 @@ from .analysis.fits import BagnoldFit, JanssenFit, MuIFit, PhiIFit
 from .errors import ParameterError
 from .writers.atomic import atomic_path
 
-__all__ = ["plot_bagnold", "plot_pressure", "plot_map", "plot_mui", "field_label", "save_figure"]
+__all__ = ["plot_bagnold", "plot_pressure", "plot_map", "plot_mui", "plot_profile", "plot_space_time",
+           "field_label", "save_figure"]
 
 _FS = {"title": 13, "label": 12, "tick": 10, "legend": 10}
 
@@ -340,4 +344,62 @@ def plot_mui(
         _style(ax2, "inertial number I [-]", r"packing fraction $\phi$ [-]", "phi(I)")
         ax2.legend(fontsize=_FS["legend"], loc="best")
     fig.suptitle(title, fontsize=_FS["title"] + 1)
+    return save_figure(fig, path)
+
+
+def plot_profile(
+    path: str | Path,
+    coord: ArrayLike,
+    values: ArrayLike,
+    *,
+    se: ArrayLike | None = None,
+    axis: str = "y",
+    name: str = "u_x",
+    units: str | None = None,
+    title: str | None = None,
+) -> Path:
+    """One field along a profile axis: the position [m] on the vertical axis, the field on the horizontal
+    one, and a +-1 standard-error band when ``se`` is given (time averages)."""
+    c = np.asarray(coord, dtype=np.float64).reshape(-1)
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    if v.shape != c.shape or (se is not None and np.asarray(se).reshape(-1).shape != c.shape):
+        raise ParameterError(f"plot_profile: {c.size} positions but {v.size} values (and standard errors)")
+    fig = Figure(figsize=(5.0, 5.5))
+    ax = fig.subplots()
+    ax.plot(v, c, "o-", ms=3, lw=1.2, color="C0", label=name)
+    if se is not None:
+        e = np.asarray(se, dtype=np.float64).reshape(-1)
+        ax.fill_betweenx(c, v - e, v + e, color="C0", alpha=0.25, lw=0, label="± 1 standard error")
+        ax.legend(fontsize=_FS["legend"])
+    _style(ax, field_label(name, units), f"{axis} [m]", title)
+    return save_figure(fig, path)
+
+
+def plot_space_time(
+    path: str | Path,
+    times: ArrayLike,
+    coord: ArrayLike,
+    values: ArrayLike,
+    *,
+    axis: str = "y",
+    name: str = "u_x",
+    units: str | None = None,
+    title: str | None = None,
+    cmap: str = "viridis",
+) -> Path:
+    """A series of profiles as a colour map: time [s] across, position [m] up, ``values`` of shape
+    (times, positions) in colour (e.g. the outputs of :func:`demcg.time_smooth` on a profile grid)."""
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    c = np.asarray(coord, dtype=np.float64).reshape(-1)
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape != (t.size, c.size):
+        raise ParameterError(f"plot_space_time: values of shape {v.shape}, expected (times, positions) = "
+                             f"({t.size}, {c.size})")
+    fig = Figure(figsize=(7.5, 4.8))
+    ax = fig.subplots()
+    mesh = ax.pcolormesh(t, c, np.ma.masked_invalid(v.T), shading="nearest", cmap=cmap)
+    cb = fig.colorbar(mesh, ax=ax)
+    cb.set_label(field_label(name, units), fontsize=_FS["label"] - 1)
+    _style(ax, "t [s]", f"{axis} [m]", title)
+    ax.grid(False)
     return save_figure(fig, path)

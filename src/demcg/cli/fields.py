@@ -460,6 +460,10 @@ def profile_command(
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
     time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_PROFILE_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
+    plot: Path | None = typer.Option(None, "--plot", help="Also draw one column as a PNG: the profile (with its "
+                                     "standard-error band), or with --time-smooth a time x position map."),
+    plot_field: str = typer.Option("u_x", "--plot-field", help="The CSV column --plot draws, e.g. u_x, rho, p, "
+                                   "sigma_yy."),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
 
@@ -503,8 +507,16 @@ def profile_command(
                            every=smooth_every, progress=not quiet, **opts))
         if not outs:
             raise ParameterError(f"no output time has a snapshot within {3 * time_smooth:g} s (3 widths)")
+        drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
         path = write_series(outs, output)
         _echo(f"wrote {path} ({bins} bins, {len(outs)} smoothed times, Gaussian width {time_smooth:g} s)", quiet)
+        if plot is not None:
+            from ..plots import plot_space_time
+
+            png = plot_space_time(plot, [f.times[0] for f in outs], outs[0].mesh.centers()[:, ax],
+                                  np.array([d[0] for d in drawn]), axis=AXES[ax], name=plot_field,
+                                  units=drawn[0][2], title=f"Gaussian in time, width {time_smooth:g} s")
+            _echo(f"wrote {png}", quiet)
         return
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
         if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
@@ -516,8 +528,35 @@ def profile_command(
                 f = coarse_grain(first, target, kern, **kw)
             else:
                 f = coarse_grain(itertools.chain([first, second], series), target, kern, progress=not quiet, **kw)
+    values, se, unit = _plot_column(f, plot_field) if plot is not None else (None, None, "")
     path = f.to_csv(output)
     _echo(f"wrote {path} ({bins} bins, {f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
+    if plot is not None and values is not None:
+        from ..plots import plot_profile
+
+        title = f"{f.n_snapshots} snapshots averaged" if f.n_snapshots > 1 else f"t = {f.times[0]:g} s"
+        png = plot_profile(plot, f.mesh.centers()[:, ax], values, se=se, axis=AXES[ax], name=plot_field, units=unit,
+                           title=title)
+        _echo(f"wrote {png}", quiet)
+
+
+#: fields defined as ratios to the density or number (written as 0 where there is none): left blank in --plot
+_RATIO_FIELDS = frozenset({"u", "T", "d", "coordination", "fabric"})
+
+
+def _plot_column(f: Any, column: str) -> tuple[Any, Any, str]:
+    """Column ``column`` of the profile's CSV table: (values, standard errors or None, unit)."""
+    from ..writers.csv import columns
+
+    table = {name: (v, unit) for name, v, unit in columns(f)}
+    if column not in table:
+        names = [n for n in table if not n.endswith("_se") and n not in AXES]
+        raise ParameterError(f"--plot-field {column!r} is not a column of this profile (columns: {', '.join(names)})")
+    values = np.asarray(table[column][0], dtype=np.float64)
+    if column.split("_")[0] in _RATIO_FIELDS and "occupied" in table:  # undefined where there is no mass
+        values = np.where(np.asarray(table["occupied"][0]) > 0, values, np.nan)
+    se = table.get(f"{column}_se")
+    return values, None if se is None else se[0], table[column][1]
 
 
 def register(app: typer.Typer) -> None:
