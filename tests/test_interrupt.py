@@ -23,6 +23,7 @@ import time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -137,7 +138,7 @@ def test_fields_series_interrupted_leaves_only_complete_files(long_case: Path, t
         assert proc.returncode == -signal.SIGKILL
     else:
         assert proc.returncode == 130, err
-        assert "Traceback" not in err and err.strip().splitlines()[-1] == "error: interrupted"
+        assert "Traceback" not in err and err.strip().splitlines()[-1] == "error: interrupted", err
     written = _check_folder(out, killed=sig == signal.SIGKILL)
     assert 1 <= len(written) < 4 + len(EXTRA_TIMES), [p.name for p in written]  # really interrupted midway
 
@@ -203,7 +204,7 @@ def test_profile_interrupted_leaves_no_partial_csv(long_case: Path, tmp_path: Pa
         assert proc.returncode == -signal.SIGKILL
     else:
         assert proc.returncode == 130, err
-        assert "Traceback" not in err and err.strip().splitlines()[-1] == "error: interrupted"
+        assert "Traceback" not in err and err.strip().splitlines()[-1] == "error: interrupted", err
     assert csv.read_text() == "old content\n"
     assert [p.name for p in _visible(out)] == ["profile.csv"]
     if sig == signal.SIGINT:
@@ -354,3 +355,54 @@ def test_every_command_reports_a_ctrl_c(command: Callable[[], None], capsys: pyt
     turns into a silent return value of 130) and one that a finaliser swallowed after the last write."""
     assert _run_command(command) == 130
     assert capsys.readouterr().err.strip() == "error: interrupted"
+
+
+def test_a_sigint_swallowed_by_a_finaliser_is_not_printed_but_other_errors_are() -> None:
+    """A KeyboardInterrupt raised in a finaliser while a command runs leaves no "Exception ignored ...
+    Traceback" on stderr (the record stops the command); any other exception still reaches the hook."""
+    from demcg import interrupt
+
+    class _Raises:
+        def __del__(self) -> None:
+            raise ValueError("boom")
+
+    old = sys.unraisablehook
+    seen: list[type[BaseException] | None] = []
+
+    def record(u: Any) -> None:
+        seen.append(u.exc_type)
+
+    sys.unraisablehook = record
+    try:
+        with interrupt.handling_sigint():
+            obj = _SwallowsSigint()
+            del obj
+            assert interrupt.pending()
+            other = _Raises()
+            del other
+        assert sys.unraisablehook is record  # restored by the block
+        obj = _SwallowsSigint()  # outside the block: reported as before
+        del obj
+    finally:
+        sys.unraisablehook = old
+    assert seen == [ValueError, KeyboardInterrupt]
+
+
+def test_a_sigint_inside_numba_or_llvmlite_is_deferred_to_the_next_check() -> None:
+    """SIGINT while a numba/llvmlite frame is on the stack is recorded, not raised there (raising inside
+    LLVM's bookkeeping can crash the process later); check() raises it at the next safe point."""
+    from demcg import interrupt
+
+    src = "def busy(kill):\n    kill()\n    for _ in range(200000):\n        pass\n    return 'finished'\n"
+    ns: dict[str, Any] = {"__name__": "numba.core.fake_compiler"}
+    exec(compile(src, "<fake numba module>", "exec"), ns)
+    with interrupt.handling_sigint():
+        assert ns["busy"](lambda: os.kill(os.getpid(), signal.SIGINT)) == "finished"  # not interrupted there
+        assert interrupt.pending()
+        with pytest.raises(KeyboardInterrupt):
+            interrupt.check()
+    with interrupt.handling_sigint():  # elsewhere the interrupt is raised at once
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(200000):
+                pass
