@@ -244,3 +244,25 @@ def test_cli_profile_plots_and_a_bad_plot_field_writes_nothing(tmp_path: Path,
     u = _plot_column(f, "u_x")[0]
     assert np.isnan(u[empty]).all() and np.array_equal(u[~empty], f["u"][~empty, 0])
     np.testing.assert_array_equal(_plot_column(f, "rho")[0], f["rho"])
+
+
+def test_cli_fields_netcdf_has_a_time_dimension(tmp_path: Path) -> None:
+    import xarray as xr
+
+    out = tmp_path / "smooth.nc"
+    assert main(["fields", str(DEMO), "--grid", "1x16x1", "--average", "x,z", "-w", "1d", "-t", "all",
+                 "--time-smooth", "0.3", "-o", str(out), "-q"]) == 0
+    first = demcg.read(DEMO, time="latest")
+    grid = demcg.UniformGrid(first.lower, first.upper, (1, 16, 1), average=("x", "z"))
+    kern = demcg.Gaussian(float(first.particles.diameter.mean()))
+    api = list(demcg.time_smooth(demcg.read_series(DEMO, "all"), grid, kern, 0.3, times=demcg.list_times(DEMO)))
+    with xr.open_dataset(out) as ds:
+        assert ds.sizes["time"] == len(api) and ds.attrs["smoothing_width"] == 0.3
+        np.testing.assert_allclose(ds["time"], [f.times[0] for f in api], rtol=1e-14)
+        np.testing.assert_array_equal(ds["n_snapshots"], [f.n_snapshots for f in api])
+        np.testing.assert_allclose(ds["smoothing_weights"].sum("snapshot", skipna=True), 1.0, rtol=1e-14)
+        for k, f in enumerate(api):
+            ref = f.to_xarray()
+            for name in ("rho", "u", "sigma", "T"):
+                np.testing.assert_allclose(ds[name].isel(time=k), ref[name], rtol=1e-13,
+                                           atol=1e-13 * float(np.abs(ref[name]).max()))

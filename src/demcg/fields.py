@@ -458,26 +458,11 @@ class Fields:
         """Write :meth:`to_xarray` as netCDF (atomically; netCDF4 engine if installed, else scipy's netCDF3).
 
         With the scipy engine the global attribute ``mode`` is written as ``kernel_mode`` (scipy's
-        netCDF3 writer breaks on a global attribute named ``mode``).
+        netCDF3 writer breaks on a global attribute named ``mode``); see :mod:`demcg.writers.netcdf`.
         """
-        import importlib.util
+        from .writers.netcdf import write_dataset
 
-        from .writers.atomic import atomic_path
-
-        ds = self.to_xarray()
-        for key, val in list(ds.attrs.items()):
-            if isinstance(val, list | tuple) and not val:  # netCDF attributes cannot be empty
-                ds.attrs[key] = ""
-        engine = "netcdf4" if importlib.util.find_spec("netCDF4") else \
-            "h5netcdf" if importlib.util.find_spec("h5netcdf") else "scipy"
-        if engine == "scipy":  # scipy's netcdf_file keeps global attributes as its own attributes
-            for key in ("mode", "version", "filename", "fp", "use_mmap", "maskandscale"):
-                if key in ds.attrs:
-                    ds.attrs[f"kernel_{key}" if key == "mode" else f"demcg_{key}"] = ds.attrs.pop(key)
-        target = Path(path)
-        with atomic_path(target) as tmp:
-            ds.to_netcdf(tmp, engine=engine)  # type: ignore[call-overload]
-        return target
+        return write_dataset(self.to_xarray(), path)
 
     def to_vtk(self, path: str | Path) -> Path:
         """Write the fields as VTK XML (.vti for uniform grids, .vtu for unstructured meshes).

@@ -270,7 +270,8 @@ _RESUME_HELP = ("Continue an interrupted series: keep the per-time files already
 _NO_SE_HELP = ("Time averages without standard errors (no per-snapshot derivation of the fields: faster, "
                "as MercuryCG's -timeaverage).")
 _SMOOTH_HELP = ("Smooth in time with a Gaussian of this standard deviation in s (MercuryCG's -timesmooth): one "
-                "VTK file per output time, from the weighted mean over the snapshots within 3 widths.")
+                "VTK file per output time (or, with -o FILE.nc, one netCDF file with a time dimension), from the "
+                "weighted mean over the snapshots within 3 widths.")
 _SMOOTH_PROFILE_HELP = ("Smooth in time with a Gaussian of this standard deviation in s (MercuryCG's -timesmooth): "
                         "one profile per output time, with a leading time column.")
 _EVERY_HELP = ("With --time-smooth: output every DT s from the first selected time (default: at the selected "
@@ -323,8 +324,7 @@ def fields_command(
     if resume and (time_average or output.suffix.lower() == ".nc"):
         raise ParameterError("--resume applies to per-time VTK series (not to --time-average or a .nc file)")
     _check_smoothing(time_smooth, smooth_every, [("--time-average", time_average), ("--resume", resume),
-                                                 ("--scheduler", scheduler is not None),
-                                                 ("a .nc output", output.suffix.lower() == ".nc")])
+                                                 ("--scheduler", scheduler is not None)])
     n_targets = sum([grid is not None, mesh is not None, of_mesh])
     if n_targets != 1:
         raise ParameterError("give exactly one of --grid NXxNYxNZ, --mesh FILE or --openfoam-mesh")
@@ -426,6 +426,15 @@ def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: b
 
     opts = {k: v for k, v in kw.items() if k != "standard_errors"}
     smoothed = time_smooth(series, target, kern, width, times=out_times, every=every, progress=not quiet, **opts)
+    if output.suffix.lower() == ".nc":  # one netCDF file with a time dimension
+        from ..writers.netcdf import write_series
+
+        outs = list(smoothed)
+        if not outs:
+            raise ParameterError(f"no output time has a snapshot within {3 * width:g} s (3 widths)")
+        path = write_series(outs, output)
+        _echo(f"wrote {path} ({len(outs)} smoothed times, Gaussian width {width:g} s)", quiet)
+        return
     output.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     tlist: list[float] = []
