@@ -419,32 +419,49 @@ def _smoothing_times(case: Path, times: str, every: float | None) -> list[float]
     return None if every is not None else readers.select_times(readers.list_times(case), times, case)
 
 
-def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: bool, kw: dict[str, Any],
-                     width: float, every: float | None, out_times: list[float] | None) -> None:
+def _smooth(series: Any, target: Any, kern: Any, kw: dict[str, Any], width: float, every: float | None,
+            out_times: list[float] | None, quiet: bool) -> Iterator[Any]:
+    """The smoothed fields of ``--time-smooth`` (``kw``: the options of ``coarse_grain``), one per output time."""
     from ..api import time_smooth
-    from ..writers.vtk import write_pvd
 
     opts = {k: v for k, v in kw.items() if k != "standard_errors"}
-    smoothed = time_smooth(series, target, kern, width, times=out_times, every=every, progress=not quiet, **opts)
+    return time_smooth(series, target, kern, width, times=out_times, every=every, progress=not quiet, **opts)
+
+
+def _no_smoothed_output(width: float) -> ParameterError:
+    return ParameterError(f"no output time has a snapshot within {3 * width:g} s (3 widths)")
+
+
+def _smooth_all(series: Any, target: Any, kern: Any, kw: dict[str, Any], width: float, every: float | None,
+                out_times: list[float] | None, quiet: bool) -> list[Any]:
+    """:func:`_smooth` collected; refused when no output time has a snapshot."""
+    outs = list(_smooth(series, target, kern, kw, width, every, out_times, quiet))
+    if not outs:
+        raise _no_smoothed_output(width)
+    return outs
+
+
+def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: bool, kw: dict[str, Any],
+                     width: float, every: float | None, out_times: list[float] | None) -> None:
+    from ..writers.vtk import write_pvd
+
     if output.suffix.lower() == ".nc":  # one netCDF file with a time dimension
         from ..writers.netcdf import write_series
 
-        outs = list(smoothed)
-        if not outs:
-            raise ParameterError(f"no output time has a snapshot within {3 * width:g} s (3 widths)")
+        outs = _smooth_all(series, target, kern, kw, width, every, out_times, quiet)
         path = write_series(outs, output)
         _echo(f"wrote {path} ({len(outs)} smoothed times, Gaussian width {width:g} s)", quiet)
         return
     output.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     tlist: list[float] = []
-    for f in smoothed:
+    for f in _smooth(series, target, kern, kw, width, every, out_times, quiet):
         t = f.times[0]
         paths.append(f.to_vtk(output / f"fields_{_time_label(t)}"))
         tlist.append(t)
         _echo(f"wrote {paths[-1]} ({f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
     if not paths:
-        raise ParameterError(f"no output time has a snapshot within {3 * width:g} s (3 widths)")
+        raise _no_smoothed_output(width)
     pvd = write_pvd(paths, tlist, output / "fields.pvd")
     _echo(f"wrote {pvd} ({len(paths)} smoothed times, Gaussian width {width:g} s)", quiet)
 
@@ -508,14 +525,10 @@ def profile_command(
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
     if time_smooth is not None:
-        from ..api import time_smooth as smooth
         from ..writers.csv import write_series
 
-        opts = {k: v for k, v in kw.items() if k != "standard_errors"}
-        outs = list(smooth(series, target, kern, time_smooth, times=_smoothing_times(case, times, smooth_every),
-                           every=smooth_every, progress=not quiet, **opts))
-        if not outs:
-            raise ParameterError(f"no output time has a snapshot within {3 * time_smooth:g} s (3 widths)")
+        outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
+                           _smoothing_times(case, times, smooth_every), quiet)
         drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
         path = write_series(outs, output)
         _echo(f"wrote {path} ({bins} bins, {len(outs)} smoothed times, Gaussian width {time_smooth:g} s)", quiet)
