@@ -101,6 +101,20 @@ def demo_serial() -> tuple[demcg.Snapshot, UniformGrid, Gaussian, Fields]:
 
 
 # ------------------------------------------------------------------------------------- Dask, real data
+def test_time_smoothing_on_local_cluster_equals_serial(cluster: Any, demo_serial: Any) -> None:
+    """Each snapshot split into spatial blocks on the cluster; the smoothed fields equal the serial ones."""
+    first, grid, kern, _ = demo_serial
+    times = demcg.list_times(DEMO)
+    ref = list(demcg.time_smooth(demcg.read_series(DEMO, "all"), grid, kern, 0.3, times=times))
+    got = list(demcg.time_smooth(demcg.read_series(DEMO, "all"), grid, kern, 0.3, times=times, scheduler=cluster))
+    assert [f.times for f in got] == [f.times for f in ref] and len(got) == len(times)
+    for g, r in zip(got, ref, strict=True):
+        assert g.metadata == r.metadata
+        for name, a in r.sums.as_dict().items():
+            b = g.sums.as_dict()[name]
+            assert np.abs(b - a).max() <= 1e-12 * max(np.abs(a).max(), 1e-300), name
+
+
 def test_time_average_on_local_cluster_equals_serial(cluster: Any, demo_serial: Any) -> None:
     first, grid, kern, ref = demo_serial
     assert ref.n_snapshots == 4

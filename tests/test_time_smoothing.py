@@ -186,7 +186,7 @@ def test_cli_writes_one_vtk_file_per_smoothed_time(tmp_path: Path, capsys: pytes
     assert float(ds.field_data["times"][0]) == pytest.approx(times[-1])
     assert (out / "fields.pvd").read_text().count("<DataSet") == len(times)
     capsys.readouterr()
-    for extra in (["--time-average"], ["--scheduler", "threads"], ["--smooth-every", "-1"]):
+    for extra in (["--time-average"], ["--resume"], ["--smooth-every", "-1"]):
         rc = main(["fields", str(DEMO), "--grid", "1x20x1", "--average", "x,z", "-w", "1d", "--time-smooth", "0.3",
                    "-o", str(tmp_path / "bad"), *extra])
         err = capsys.readouterr().err.strip()
@@ -266,3 +266,16 @@ def test_cli_fields_netcdf_has_a_time_dimension(tmp_path: Path) -> None:
             for name in ("rho", "u", "sigma", "T"):
                 np.testing.assert_allclose(ds[name].isel(time=k), ref[name], rtol=1e-13,
                                            atol=1e-13 * float(np.abs(ref[name]).max()))
+
+
+def test_cli_profile_time_smooth_on_a_threads_cluster_equals_serial(tmp_path: Path) -> None:
+    import pandas as pd
+
+    args = ["profile", str(DEMO), "--axis", "y", "--bins", "24", "-w", "1d", "-t", "all", "--time-smooth", "0.3", "-q"]
+    assert main([*args, "-o", str(tmp_path / "serial.csv")]) == 0
+    assert main([*args, "--scheduler", "threads", "-o", str(tmp_path / "dask.csv")]) == 0
+    a = pd.read_csv(tmp_path / "serial.csv", comment="#")
+    b = pd.read_csv(tmp_path / "dask.csv", comment="#")
+    assert list(a.columns) == list(b.columns) and len(a) == 24 * len(demcg.list_times(DEMO))
+    for col in ("time", "y", "rho", "u_x", "sigma_c_yy", "p"):
+        np.testing.assert_allclose(b[col], a[col], rtol=1e-12, atol=1e-12 * np.abs(a[col]).max())

@@ -229,6 +229,7 @@ def time_smooth(
     sign: str = "tension",
     progress: bool = False,
     exclude_fixed: bool = False,
+    scheduler: Any = None,
 ) -> Iterator[Fields]:
     """Coarse-grain a series in space and smooth it in time with a Gaussian: one :class:`Fields` per output time.
 
@@ -251,6 +252,10 @@ def time_smooth(
         :class:`~demcg.parallel.SnapshotSeries` only, whose times are known before reading).
     cutoff:
         Window half-width in units of ``width`` (default 3, as MercuryCG).
+    scheduler:
+        As for :func:`coarse_grain`: each snapshot on a ``UniformGrid`` is split into spatial blocks run as
+        Dask tasks (one cluster or client for the whole series); the snapshots are read and smoothed here,
+        in order. Default serial.
 
     Returns
     -------
@@ -266,6 +271,7 @@ def time_smooth(
     check_sign(sign)
     if contacts not in CONTACT_MODES:
         raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
+    parallel.check_scheduler(scheduler)
     if exclude_fixed and not isinstance(mesh, UniformGrid):
         raise ParameterError(f"exclude_fixed needs a UniformGrid mesh, not a {type(mesh).__name__}")
     if not callable(getattr(mesh, "deposit", None)):
@@ -302,7 +308,7 @@ def time_smooth(
                              n_snapshots=len(sm.times), metadata=md, **common)
 
         src = _checked(parallel.prefetched(snapshots) if lazy else snapshots, mesh, kernel)
-        with _progress_bar(progress, total) as step:
+        with parallel.open_scheduler(scheduler) as client, _progress_bar(progress, total) as step:
             for snap in src:
                 if not isinstance(snap, Snapshot):
                     raise ParameterError(f"the series holds a {type(snap).__name__}, not a Snapshot")
@@ -312,7 +318,8 @@ def time_smooth(
                 elif (snap.dim, snap.empty_axis if snap.dim == 2 else None) != dim:
                     raise ParameterError(f"cannot smooth a {snap.dim}-D snapshot with {dim[0]}-D ones")
                 t = float(snap.time)
-                sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, exclude_fixed=exclude_fixed)
+                sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, scheduler=client,
+                                        exclude_fixed=exclude_fixed)
                 del snap
                 outs = smoother.add(sums, t)
                 del sums

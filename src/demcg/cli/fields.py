@@ -323,8 +323,7 @@ def fields_command(
     names = check_names(select)
     if resume and (time_average or output.suffix.lower() == ".nc"):
         raise ParameterError("--resume applies to per-time VTK series (not to --time-average or a .nc file)")
-    _check_smoothing(time_smooth, smooth_every, [("--time-average", time_average), ("--resume", resume),
-                                                 ("--scheduler", scheduler is not None)])
+    _check_smoothing(time_smooth, smooth_every, [("--time-average", time_average), ("--resume", resume)])
     n_targets = sum([grid is not None, mesh is not None, of_mesh])
     if n_targets != 1:
         raise ParameterError("give exactly one of --grid NXxNYxNZ, --mesh FILE or --openfoam-mesh")
@@ -351,12 +350,12 @@ def fields_command(
         target = openfoam_mesh(case)
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
-    if time_smooth is not None:
-        _smoothed_output(series, target, kern, output, quiet, kw, time_smooth, smooth_every,
-                         _smoothing_times(case, times, smooth_every))
-        return
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
-        _fields_output(series, target, kern, output, time_average, quiet, kw, resume)
+        if time_smooth is not None:
+            _smoothed_output(series, target, kern, output, quiet, kw, time_smooth, smooth_every,
+                             _smoothing_times(case, times, smooth_every))
+        else:
+            _fields_output(series, target, kern, output, time_average, quiet, kw, resume)
 
 
 def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_average: bool, quiet: bool,
@@ -411,7 +410,7 @@ def _check_smoothing(width: float | None, every: float | None, clashes: list[tup
         raise ParameterError(f"--smooth-every must be a positive interval in s, got {every:g}")
     clash = [name for name, on in clashes if on]
     if clash:
-        raise ParameterError(f"--time-smooth runs serially, one output per time: not with {', '.join(clash)}")
+        raise ParameterError(f"--time-smooth gives one output per time: not with {', '.join(clash)}")
 
 
 def _smoothing_times(case: Path, times: str, every: float | None) -> list[float] | None:
@@ -504,7 +503,7 @@ def profile_command(
     ax = parse_axis(axis)
     if bins <= 0:
         raise ParameterError(f"--bins must be a positive number of bins, got {bins}")
-    _check_smoothing(time_smooth, smooth_every, [("--scheduler", scheduler is not None)])
+    _check_smoothing(time_smooth, smooth_every, [])
     if range_ is not None and not (np.isfinite(range_[0]) and np.isfinite(range_[1]) and range_[1] > range_[0]):
         raise ParameterError(f"--range must be LO HI with LO < HI, got {range_[0]:g} {range_[1]:g}")
     if width is not None and not re.fullmatch(r"\s*[0-9.eE+-]*\s*[dD]\s*", width):
@@ -527,8 +526,9 @@ def profile_command(
     if time_smooth is not None:
         from ..writers.csv import write_series
 
-        outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
-                           _smoothing_times(case, times, smooth_every), quiet)
+        with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+            outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
+                               _smoothing_times(case, times, smooth_every), quiet)
         drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
         path = write_series(outs, output)
         _echo(f"wrote {path} ({bins} bins, {len(outs)} smoothed times, Gaussian width {time_smooth:g} s)", quiet)
