@@ -74,6 +74,23 @@ def check_support_and_overlap(mesh: Any, snap: Snapshot, kernel: Any) -> None:
                              "the particles")
 
 
+def _checked_options(mesh: Any, kernel: Any, fields: str | Iterable[str] | None, contacts: str, sign: str,
+                     scheduler: Any, exclude_fixed: bool) -> tuple[tuple[str, ...], dict[str, Any]]:
+    """Validate the options of :func:`coarse_grain` / :func:`time_smooth`: the field names and the keywords
+    every resulting :class:`Fields` takes (kernel, sign, contacts, variables)."""
+    names = check_names(fields)
+    check_sign(sign)
+    if contacts not in CONTACT_MODES:
+        raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
+    parallel.check_scheduler(scheduler)
+    if exclude_fixed and not isinstance(mesh, UniformGrid):
+        raise ParameterError(f"exclude_fixed needs a UniformGrid mesh, not a {type(mesh).__name__}")
+    if not callable(getattr(mesh, "deposit", None)):
+        raise ParameterError(f"mesh must be a demcg mesh (UniformGrid, Mesh, OpenFOAMMesh), got {type(mesh).__name__}")
+    common = {"kernel": kernel, "sign": sign, "contacts": _effective_contacts(kernel, contacts), "variables": names}
+    return names, common
+
+
 def _checked(snapshots: Iterable[Snapshot], mesh: Any, kernel: Any) -> Iterator[Snapshot]:
     for snap in snapshots:
         interrupt.check()  # a Ctrl-C a finaliser swallowed ends the series here
@@ -177,17 +194,7 @@ def coarse_grain(
         For a series: fields derived from the averaged sums (as MercuryCG's ``-timeaverage``) with
         ``<name>_se`` standard errors across snapshots (``std(ddof=1)/sqrt(n)``; NaN for one snapshot).
     """
-    names = check_names(fields)
-    check_sign(sign)
-    if contacts not in CONTACT_MODES:
-        raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
-    parallel.check_scheduler(scheduler)
-    if exclude_fixed and not isinstance(mesh, UniformGrid):
-        raise ParameterError(f"exclude_fixed needs a UniformGrid mesh, not a {type(mesh).__name__}")
-    if not callable(getattr(mesh, "deposit", None)):
-        raise ParameterError(f"mesh must be a demcg mesh (UniformGrid, Mesh, OpenFOAMMesh), got {type(mesh).__name__}")
-    common = {"kernel": kernel, "sign": sign, "contacts": _effective_contacts(kernel, contacts),
-              "variables": names}
+    names, common = _checked_options(mesh, kernel, fields, contacts, sign, scheduler, exclude_fixed)
 
     if isinstance(snapshot_or_iterable, Snapshot):
         snap = snapshot_or_iterable
@@ -267,15 +274,7 @@ def time_smooth(
     """
     from .averaging import TimeSmoother
 
-    names = check_names(fields)
-    check_sign(sign)
-    if contacts not in CONTACT_MODES:
-        raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
-    parallel.check_scheduler(scheduler)
-    if exclude_fixed and not isinstance(mesh, UniformGrid):
-        raise ParameterError(f"exclude_fixed needs a UniformGrid mesh, not a {type(mesh).__name__}")
-    if not callable(getattr(mesh, "deposit", None)):
-        raise ParameterError(f"mesh must be a demcg mesh (UniformGrid, Mesh, OpenFOAMMesh), got {type(mesh).__name__}")
+    _, common = _checked_options(mesh, kernel, fields, contacts, sign, scheduler, exclude_fixed)
     if isinstance(snapshots, Snapshot | str | bytes) or not isinstance(snapshots, Iterable):
         raise ParameterError("time_smooth takes an iterable of Snapshots in time order "
                              f"(e.g. demcg.read_series(...)), got {type(snapshots).__name__}")
@@ -290,8 +289,6 @@ def time_smooth(
     smoother = TimeSmoother(mesh.n_cells, width, times=times, every=every, start=start, cutoff=cutoff)
     total = len(snapshots) if isinstance(snapshots, Sized) else None
     lazy = not isinstance(snapshots, list | tuple)
-    common = {"kernel": kernel, "sign": sign, "contacts": _effective_contacts(kernel, contacts),
-              "variables": names}
     info = {"time_smoothing": f"gaussian, width {smoother.width:g} s, cut at {smoother.cutoff:g} widths, "
                               "weights normalised over the snapshots in the window",
             "smoothing_width": smoother.width, "smoothing_cutoff": smoother.cutoff}
