@@ -971,6 +971,68 @@ _fma9 = _fma_intrinsic(9)  # a contact's nine stress values
 _fma26 = _fma_intrinsic(26)  # a particle's 26 values (N_PARTICLE_CHANNELS)
 
 
+def _dot_intrinsic(n: int):  # type: ignore[no-untyped-def]
+    """An intrinsic ``f(x, ix, y, iy) = sum_k x[ix + k] y[iy + k]`` over k < n (n a multiple of 4) by
+    four-wide fused multiply-adds into one accumulator and a final horizontal sum (1-D C-contiguous float64
+    arrays; bounds unchecked, the caller's)."""
+
+    def dot(typingctx, x, ix, y, iy):  # type: ignore[no-untyped-def]
+        sig = types.float64(x, ix, y, iy)
+
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            xty, _, yty, _ = signature.args
+            i64 = ir.IntType(64)
+            xa = context.make_array(xty)(context, builder, args[0])
+            ya = context.make_array(yty)(context, builder, args[2])
+            xp = cgutils.get_item_pointer(context, builder, xty, xa, [args[1]], wraparound=False, boundscheck=False)
+            yp = cgutils.get_item_pointer(context, builder, yty, ya, [args[3]], wraparound=False, boundscheck=False)
+            d = ir.DoubleType()
+            v4 = ir.VectorType(d, 4)
+            fma4 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4, v4, v4]),
+                                                  "llvm.fmuladd.v4f64")
+            acc = None
+            for off in range(0, n, 4):
+                px = builder.bitcast(builder.gep(xp, [i64(off)]), v4.as_pointer())
+                py = builder.bitcast(builder.gep(yp, [i64(off)]), v4.as_pointer())
+                lx = builder.load(px, align=8)
+                ly = builder.load(py, align=8)
+                acc = builder.fmul(lx, ly) if acc is None else builder.call(fma4, [lx, ly, acc])
+            i32 = ir.IntType(32)
+            lo = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(i32, 2), [0, 1]))
+            hi = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(i32, 2), [2, 3]))
+            s2 = builder.fadd(lo, hi)
+            return builder.fadd(builder.extract_element(s2, i32(0)), builder.extract_element(s2, i32(1)))
+
+        return sig, codegen
+
+    dot.__name__ = dot.__qualname__ = f"_dot{n}"
+    return intrinsic(dot)
+
+
+_dot4, _dot8, _dot12, _dot16 = (_dot_intrinsic(n) for n in (4, 8, 12, 16))
+_dot20, _dot24, _dot28, _dot32 = (_dot_intrinsic(n) for n in (20, 24, 28, 32))
+
+
+@njit(cache=True, inline="always")
+def _dot4n(n4: int, x: np.ndarray, ix: int | np.uint64, y: np.ndarray, iy: int | np.uint64) -> float:
+    """``sum_k x[ix + k] y[iy + k]`` over k < n4, n4 in 4, 8, .., 32."""
+    if n4 == 8:
+        return _dot8(x, ix, y, iy)  # type: ignore[no-any-return]
+    if n4 == 12:
+        return _dot12(x, ix, y, iy)  # type: ignore[no-any-return]
+    if n4 == 4:
+        return _dot4(x, ix, y, iy)  # type: ignore[no-any-return]
+    if n4 == 16:
+        return _dot16(x, ix, y, iy)  # type: ignore[no-any-return]
+    if n4 == 20:
+        return _dot20(x, ix, y, iy)  # type: ignore[no-any-return]
+    if n4 == 24:
+        return _dot24(x, ix, y, iy)  # type: ignore[no-any-return]
+    if n4 == 28:
+        return _dot28(x, ix, y, iy)  # type: ignore[no-any-return]
+    return _dot32(x, ix, y, iy)  # type: ignore[no-any-return]
+
+
 _IF = tuple(1.0 / math.factorial(k) for k in range(14))  # 1 / k!
 ERF_POLY_DEG = 18
 #: :func:`_seg_gauss_point3` for cutoffs up to ``ERF_POLY_XMAX sqrt(2) w`` (3.53 w; |error| of the erf
@@ -1020,18 +1082,29 @@ def _exp_poly(y: float) -> float:
 def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndarray, nch: int, ch0: int,
                       glo: np.ndarray, gh: np.ndarray, gn: np.ndarray, p: np.ndarray, inv_vavg: float,
                       cf: np.ndarray, ibuf: np.ndarray, DN: np.ndarray, Q2: np.ndarray, W: np.ndarray,
-                      runs: np.ndarray) -> None:
+                      runs: np.ndarray, tq: np.ndarray, fxy: np.ndarray, WQ: np.ndarray) -> None:
     """Point-mode truncated-Gaussian line integral of one segment a -> a + e on a 3-D grid (9 values ``v``).
 
-    The exact closed form at every cell centre x within the cutoff c of the segment,
-    ``pref exp(-q^2 / 2w^2) (erf(u_hi / sqrt(2) w) - erf(u_lo / sqrt(2) w))`` (q the distance from x to
-    the segment's line, [u_lo, u_hi] the part of the segment inside the sphere of radius c about x), in
-    three passes over the segment's footprint: (1) per grid column, the cells that may lie within c (an
-    interval, :func:`_column_range`) and each cell's distances along and to the line; (2) every cell's
-    weight in one branch-free loop that LLVM vectorises: exp and erf by polynomials (:func:`_exp_poly`,
-    :func:`_erf_poly`; relative error < 6e-15 and absolute < 4e-15), cells outside the sphere get zero;
-    (3) ``v`` times the weights added to the column's cells, 4-wide (:func:`_fma9`). ``DN``, ``Q2``,
-    ``W`` (cells) and ``runs`` (columns) are per-thread scratch.
+    The exact line integral of the truncated kernel at every cell centre x within the cutoff c of the
+    segment, in three passes over the segment's footprint:
+
+    1. per grid column, the cells that may lie within c (an interval, :func:`_column_range`), split into
+       the run of cells within c of *both* segment ends (found in closed form from a sphere shrunk by
+       1e-10 c^2, so that rounding can only send a cell to the closed form) and the rest. Inside the run
+       the whole segment is inside the kernel's support, the integrand is a smooth Gaussian in s, and the
+       weight is a Gauss-Legendre sum over ``nq = 6 + ceil(2 L / w)`` nodes of products of per-axis
+       Gaussian factors (tables ``tq`` built once per segment by :func:`_exp_poly`; a four-wide dot
+       product per cell, :func:`_dot4n`; error < 5e-15 of the line integral's maximum for L / w <= 12).
+       For the other cells the distances along and to the segment's line are stored.
+    2. those cells' weights by the closed form
+       ``pref exp(-q^2 / 2w^2) (erf(u_hi / sqrt(2) w) - erf(u_lo / sqrt(2) w))`` (q the distance from x to
+       the line, [u_lo, u_hi] the part of the segment inside the sphere of radius c about x) in one
+       branch-free loop that LLVM vectorises: exp and erf by polynomials (:func:`_exp_poly`,
+       :func:`_erf_poly`; relative error < 6e-15, absolute < 4e-15); cells outside the sphere get zero.
+    3. ``v`` times the weights added to the column's cells, 4-wide (:func:`_fma9`).
+
+    ``DN``, ``Q2``, ``W``, ``WQ`` (cells), ``runs`` (columns), ``tq`` (3 x maxc x 32 tables) and ``fxy``
+    (32) are per-thread scratch.
     """
     c = p[2]
     w = p[3]
@@ -1041,35 +1114,95 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
     if not _segment_box(a, e, c, glo, gh, gn, _ALL3, ibuf):
         return
     ex, ey, ez = e[0], e[1], e[2]
-    L, nx, ny, nz, inv2w2, ws2i, pref = _segment_frame(e, w, p[9] * inv_vavg)
+    A = p[9] * inv_vavg
+    L, nx, ny, nz, inv2w2, ws2i, pref = _segment_frame(e, w, A)
     xm = c * ws2i
     it2 = 2.0 / (xm * xm)
+    lam = L / w
+    use_q = lam <= 12.0
+    nq4 = 0
+    ms = np.uint64(32)
+    tstride = np.uint64(0)
+    if use_q:
+        nq = min(32, 6 + int(math.ceil(2.0 * lam)))
+        nq4 = (nq + 3) // 4 * 4  # padded nodes have zero weight (GL tables are zero beyond nq)
+        xs = kf.GL_X[nq - 1]
+        wq = kf.GL_W[nq - 1]
+        # tq[(k * maxc + m) * 32 + q]: exp(-u^2 / 2w^2) of axis k's m-th cell centre at node q (|u| <= c
+        # wherever it is used, i.e. in the interior runs)
+        maxc = np.uint64(tq.shape[0] // 96)
+        tstride = maxc * ms
+        for k in range(3):
+            hk = gh[k]
+            ek = e[k]
+            tb = np.uint64(k) * tstride
+            for m in range(i1[k] - i0[k] + 1):
+                um = glo[k] + (i0[k] + m + 0.5) * hk - a[k]
+                row = tb + np.uint64(m) * ms
+                for q in range(nq4):
+                    u = um - xs[q] * ek
+                    tq[row + np.uint64(q)] = _exp_poly(max(-u * u * inv2w2, -6.25))
     zlo = min(a[2], a[2] + ez)
     zhi = max(a[2], a[2] + ez)
     gz0 = glo[2] - a[2]
     hz = gh[2]
+    ihz = 1.0 / hz
+    c2in = c2 * (1.0 - 1e-10)
+    kb = i0[2]
     sy = gn[2] * nch
     sx = gn[1] * sy
     npt = 0
+    nqc = 0
     nr = 0
     for i in range(i0[0], i1[0] + 1):
         dx = glo[0] + (i + 0.5) * gh[0] - a[0]
+        rowx = np.uint64(i - i0[0]) * ms
         for j in range(i0[1], i1[1] + 1):
             dy = glo[1] + (j + 0.5) * gh[1] - a[1]
             k0, k1 = _column_range(dx, dy, ex, ey, c2, zlo, zhi, glo[2], hz, i0[2], i1[2])
             if k1 < k0:
                 continue
+            kA = k0
+            kB = k0 - 1
+            if use_q:
+                r0 = c2in - dx * dx - dy * dy
+                r1 = c2in - (dx - ex) * (dx - ex) - (dy - ey) * (dy - ey)
+                if r0 > 0.0 and r1 > 0.0:
+                    r0 = math.sqrt(r0)
+                    r1 = math.sqrt(r1)
+                    ka = max(k0, int(math.ceil((max(-r0, ez - r1) - gz0) * ihz - 0.5)))
+                    kc_ = min(k1, int(math.floor((min(r0, ez + r1) - gz0) * ihz - 0.5)))
+                    if kc_ >= ka:
+                        kA = ka
+                        kB = kc_
             txy = dx * nx + dy * ny
             rxy = dx * dx + dy * dy
             runs[nr, 0] = i * sx + j * sy + k0 * nch + ch0
-            runs[nr, 1] = k1 - k0 + 1
+            runs[nr, 1] = kA - k0
+            runs[nr, 2] = kB - kA + 1
+            runs[nr, 3] = k1 - kB
             nr += 1
             up = np.uint64(npt - k0)
-            for kk in range(k0, k1 + 1):
+            for kk in range(k0, kA):
                 dz = gz0 + (kk + 0.5) * hz
                 DN[up + np.uint64(kk)] = txy + dz * nz
                 Q2[up + np.uint64(kk)] = rxy + dz * dz
-            npt += k1 - k0 + 1
+            npt += kA - k0
+            up = np.uint64(npt - (kB + 1))
+            for kk in range(kB + 1, k1 + 1):
+                dz = gz0 + (kk + 0.5) * hz
+                DN[up + np.uint64(kk)] = txy + dz * nz
+                Q2[up + np.uint64(kk)] = rxy + dz * dz
+            npt += k1 - kB
+            if kB >= kA:
+                rowy = tstride + np.uint64(j - i0[1]) * ms
+                for q in range(nq4):
+                    fxy[q] = wq[q] * tq[rowx + np.uint64(q)] * tq[rowy + np.uint64(q)]
+                rowz = np.uint64(2) * tstride + np.uint64(kA - kb) * ms
+                uq = np.uint64(nqc)
+                for t in range(np.uint64(kB - kA + 1)):
+                    WQ[uq + t] = A * _dot4n(nq4, fxy, 0, tq, rowz + t * ms)
+                nqc += kB - kA + 1
     for t in range(np.uint64(npt)):
         dn = DN[t]
         q2 = max(Q2[t] - dn * dn, 0.0)
@@ -1079,9 +1212,18 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
         ec = _exp_poly(-min(q2, c2) * inv2w2)
         W[t] = pref * ec * (_erf_poly(uh, cf, it2) - _erf_poly(ul, cf, it2))
     u = np.uint64(0)
+    uq = np.uint64(0)
     for r in range(nr):
         base = runs[r, 0]
         for _ in range(runs[r, 1]):
+            _fma9(accf, np.uint64(base), W[u], v)  # type: ignore[call-arg]
+            base += nch
+            u += np.uint64(1)
+        for _ in range(runs[r, 2]):
+            _fma9(accf, np.uint64(base), WQ[uq], v)  # type: ignore[call-arg]
+            base += nch
+            uq += np.uint64(1)
+        for _ in range(runs[r, 3]):
             _fma9(accf, np.uint64(base), W[u], v)  # type: ignore[call-arg]
             base += nch
             u += np.uint64(1)
@@ -1156,7 +1298,9 @@ def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int
             DN = np.empty(maxc * maxc * maxc)
             Q2 = np.empty(maxc * maxc * maxc)
             W = np.empty(maxc * maxc * maxc)
-            runs = np.empty((maxc * maxc, 2), np.int64)
+            runs = np.empty((maxc * maxc, 4), np.int64)
+            tq = np.zeros(3 * maxc * 32)
+            WQ = np.empty(maxc * maxc * maxc)
             for bq in range(ptr[bn], ptr[bn + 1]):
                 s = blocks[bq]
                 for q in range(start[s], start[s + 1]):
@@ -1171,7 +1315,7 @@ def _deposit_segments(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, ch0: int
                             v[k] = vals[mm, k]
                         if D == 3 and use_poly and l2 >= lmin2:
                             _seg_gauss_point3(a, e, v, accf, nch, ch0, glo, gh, gn, p, inv_vavg, cf, ibuf, DN, Q2,
-                                              W, runs)
+                                              W, runs, tq, fxy, WQ)
                         elif D == 3:
                             _seg_gauss_point3_tab(a, e, v, accf, nch, ch0, glo, gh, gn, p, inv_vavg, tab, fxy, gw,
                                                   etab, ibuf)
