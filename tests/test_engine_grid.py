@@ -358,6 +358,30 @@ def test_3d_point_gauss_segments_equal_the_closed_form(width, cutoff):
         assert np.abs(got - ref).max() <= 1e-12 * np.abs(ref).max()
 
 
+@pytest.mark.parametrize("direction", [(0, 0, 1), (0, 0, -1), (1e-9, 0, 1), (0, 3e-7, -1), (1, 0, 0),
+                                       (1, -1, 0), (1, 2, 1e-9), (1, 1, 1)])
+def test_3d_point_gauss_segments_along_and_near_the_axes(direction):
+    """The 3-D path's per-column cuts (the cells of a column inside the segment's capsule: end spheres and
+    cylinder; the interior run within the cutoff of both ends) for branches along, nearly along and across
+    the grid columns, against the kernel's closed form: a cut too tight drops cells with weight."""
+    kernel = Gaussian(0.5)
+    grid = UniformGrid([-3, -3, -3], [5, 5.5, 6], (32, 34, 36))
+    X = grid.centers()
+    a = np.array([1.13, 0.71, 2.37])
+    for length in (0.3, 0.5, 1.7):
+        d = np.asarray(direction, dtype=float)
+        b = a + length * d / np.linalg.norm(d)
+        f = [[0.3, -0.2, 1.0]]
+        snap = Snapshot.from_arrays(np.array([b, a]), 0.1, density=1.0, contact_i=[0], contact_j=[1],
+                                    contact_force=f, bounds=[[-10] * 3, [20] * 3])
+        s = grid.deposit(snap, kernel)
+        k = int(np.argmax(np.abs(b - a)))
+        ref = kernel.line_weight(X, a, b)
+        got = -s.contact_stress[:, 2, k] / (b - a)[k]
+        assert np.abs(got - ref).max() <= 1e-13 * np.abs(ref).max()
+        assert np.sum(got != 0.0) >= np.sum(ref > 1e-14 * ref.max())
+
+
 @pytest.mark.parametrize("average", [("z",), ("x", "y")])
 def test_averaged_point_gauss_segments_equal_a_fine_midpoint_sum(average):
     """2-D map and 1-D profile point-mode Gaussian line integrals (the D < 3 closed-form path) against an

@@ -1088,8 +1088,10 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
     The exact line integral of the truncated kernel at every cell centre x within the cutoff c of the
     segment, in three passes over the segment's footprint:
 
-    1. per grid column, the cells that may lie within c (an interval, :func:`_column_range`), split into
-       the run of cells within c of *both* segment ends (found in closed form from a sphere shrunk by
+    1. per grid column, the cells within c of the segment: the column's z-interval inside the capsule
+       (the hull of its parts in the two end spheres and the cylinder, computed for a capsule grown by
+       1e-10 c^2, so that rounding only ever adds cells of zero weight; :func:`_column_range` first drops
+       the columns that miss it), split into the run of cells within c of *both* segment ends (found in closed form from a sphere shrunk by
        1e-10 c^2, so that rounding can only send a cell to the closed form) and the rest. Inside the run
        the whole segment is inside the kernel's support, the integrand is a smooth Gaussian in s, and the
        weight is a Gauss-Legendre sum over ``nq = 6 + ceil(2 L / w)`` nodes of products of per-axis
@@ -1148,6 +1150,8 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
     hz = gh[2]
     ihz = 1.0 / hz
     c2in = c2 * (1.0 - 1e-10)
+    c2o = c2 * (1.0 + 1e-10)
+    axy = nx * nx + ny * ny  # 1 - nz^2
     kb = i0[2]
     sy = gn[2] * nch
     sx = gn[1] * sy
@@ -1160,6 +1164,45 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
         for j in range(i0[1], i1[1] + 1):
             dy = glo[1] + (j + 0.5) * gh[1] - a[1]
             k0, k1 = _column_range(dx, dy, ex, ey, c2, zlo, zhi, glo[2], hz, i0[2], i1[2])
+            if k1 < k0:
+                continue
+            txy = dx * nx + dy * ny
+            rxy = dx * dx + dy * dy
+            # the column's cells inside the capsule (the cells within c of the segment: a z-interval, the
+            # hull of its parts in the two end spheres and the cylinder), from a capsule grown by 1e-10 c^2
+            # so that rounding only keeps cells whose weight is zero
+            zc0 = 1e300
+            zc1 = -1e300
+            if rxy < c2o:
+                s = math.sqrt(c2o - rxy)
+                zc0 = -s
+                zc1 = s
+            rb2 = (dx - ex) * (dx - ex) + (dy - ey) * (dy - ey)
+            if rb2 < c2o:
+                s = math.sqrt(c2o - rb2)
+                zc0 = min(zc0, ez - s)
+                zc1 = max(zc1, ez + s)
+            if axy > 0.0:
+                bq = txy * nz
+                disc = bq * bq - axy * (rxy - txy * txy - c2o)
+                if disc > 0.0:
+                    sq = math.sqrt(disc)
+                    z1 = (bq - sq) / axy
+                    z2 = (bq + sq) / axy
+                    if nz != 0.0:
+                        zt0 = -txy / nz
+                        zt1 = (L - txy) / nz
+                        z1 = max(z1, min(zt0, zt1))
+                        z2 = min(z2, max(zt0, zt1))
+                    elif txy < 0.0 or txy > L:
+                        z2 = z1 - 1.0
+                    if z2 >= z1:
+                        zc0 = min(zc0, z1)
+                        zc1 = max(zc1, z2)
+            if zc1 < zc0:
+                continue
+            k0 = max(k0, int(math.ceil((zc0 - gz0) * ihz - 0.5)))
+            k1 = min(k1, int(math.floor((zc1 - gz0) * ihz - 0.5)))
             if k1 < k0:
                 continue
             kA = k0
@@ -1175,8 +1218,6 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
                     if kc_ >= ka:
                         kA = ka
                         kB = kc_
-            txy = dx * nx + dy * ny
-            rxy = dx * dx + dy * dy
             runs[nr, 0] = i * sx + j * sy + k0 * nch + ch0
             runs[nr, 1] = kA - k0
             runs[nr, 2] = kB - kA + 1
