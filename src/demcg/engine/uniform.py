@@ -263,6 +263,25 @@ def _column_range(dx: float, dy: float, ex: float, ey: float, c2: float, zlo: fl
             min(k1, int(math.floor((zhi + rz - gz) * ihz - 0.5)) + 1))
 
 
+@njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _interior_run(dx: float, dy: float, ex: float, ey: float, ez: float, c2in: float, gz0: float, ihz: float,
+                  k0: int, k1: int) -> tuple[int, int]:
+    """Cells [kA, kB] of the column [k0, k1] at (dx, dy) from a segment's start (e its vector) whose centres
+    lie within the cutoff of both segment ends, from spheres of squared radius ``c2in`` (the cutoff's,
+    shrunk by 1e-10 so that rounding can only move a cell out of the run); kB < kA if none. ``gz0`` is the
+    grid's lower z minus the segment start's, ``ihz`` 1 / (cell height)."""
+    r0 = c2in - dx * dx - dy * dy
+    r1 = c2in - (dx - ex) * (dx - ex) - (dy - ey) * (dy - ey)
+    if r0 > 0.0 and r1 > 0.0:
+        r0 = math.sqrt(r0)
+        r1 = math.sqrt(r1)
+        ka = max(k0, int(math.ceil((max(-r0, ez - r1) - gz0) * ihz - 0.5)))
+        kb = min(k1, int(math.floor((min(r0, ez + r1) - gz0) * ihz - 0.5)))
+        if kb >= ka:
+            return ka, kb
+    return k0, k0 - 1
+
+
 @njit(cache=True, inline="always", fastmath=True)
 def _add(cell: np.ndarray, v: np.ndarray, ch0: int, kv: int, wgt: float) -> None:
     for q in range(kv):
@@ -871,16 +890,7 @@ def _seg_gauss_point3_tab(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.
             if use_q:
                 # interior run from a sphere shrunk by 1e-10 c^2: rounding can only move a cell from the
                 # quadrature to the closed form, which is exact everywhere
-                r0 = c2in - dx * dx - dy * dy
-                r1 = c2in - (dx - ex) * (dx - ex) - (dy - ey) * (dy - ey)
-                if r0 > 0.0 and r1 > 0.0:
-                    r0 = math.sqrt(r0)
-                    r1 = math.sqrt(r1)
-                    zA = max(-r0, ez - r1)
-                    zB = min(r0, ez + r1)
-                    if zB > zA:
-                        kA = max(k0, int(math.ceil((zA - gz0) * ihz - 0.5)))
-                        kB = min(k1, int(math.floor((zB - gz0) * ihz - 0.5)))
+                kA, kB = _interior_run(dx, dy, ex, ey, ez, c2in, gz0, ihz, k0, k1)
             if kA <= kB:
                 for q in range(nq):
                     fxy[q] = gw[q] * tab[0, ia, q] * tab[1, jb, q]
@@ -925,6 +935,29 @@ def _seg_gauss_point3_tab(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.
                 base += nch
 
 
+_F64 = ir.DoubleType()
+_V4 = ir.VectorType(_F64, 4)
+_I64 = ir.IntType(64)
+_I32 = ir.IntType(32)
+
+
+def _elem_ptr(context, builder, aty, arr, idx):  # type: ignore[no-untyped-def]
+    """LLVM pointer to ``arr[idx]`` of a 1-D numba array (no wrap-around, no bounds check)."""
+    a = context.make_array(aty)(context, builder, arr)
+    return cgutils.get_item_pointer(context, builder, aty, a, [idx], wraparound=False, boundscheck=False)
+
+
+def _load4(builder, ptr, off):  # type: ignore[no-untyped-def]
+    """The four doubles at ``ptr + off`` as one vector (unaligned)."""
+    return builder.load(builder.bitcast(builder.gep(ptr, [_I64(off)]), _V4.as_pointer()), align=8)
+
+
+def _fmuladd(builder, ty):  # type: ignore[no-untyped-def]
+    """LLVM's ``llvm.fmuladd`` for ``ty`` (a double or a vector of four)."""
+    name = "llvm.fmuladd.v4f64" if ty == _V4 else "llvm.fmuladd.f64"
+    return cgutils.get_or_insert_function(builder.module, ir.FunctionType(ty, [ty, ty, ty]), name)
+
+
 def _fma_intrinsic(n: int):  # type: ignore[no-untyped-def]
     """An intrinsic ``f(arr, base, wgt, v)``: ``arr[base:base + n] += wgt * v[:n]`` as n // 4 four-wide fused
     multiply-adds and n % 4 scalar ones (numba leaves LLVM's SLP vectoriser off, so n scalar updates are
@@ -936,28 +969,20 @@ def _fma_intrinsic(n: int):  # type: ignore[no-untyped-def]
 
         def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
             aty, _, _, vty = signature.args
-            i64 = ir.IntType(64)
-            a = context.make_array(aty)(context, builder, args[0])
-            vv = context.make_array(vty)(context, builder, args[3])
-            ap = cgutils.get_item_pointer(context, builder, aty, a, [args[1]], wraparound=False, boundscheck=False)
-            vp = cgutils.get_item_pointer(context, builder, vty, vv, [i64(0)], wraparound=False, boundscheck=False)
-            d = ir.DoubleType()
-            v4 = ir.VectorType(d, 4)
+            ap = _elem_ptr(context, builder, aty, args[0], args[1])
+            vp = _elem_ptr(context, builder, vty, args[3], _I64(0))
             w = args[2]
-            wv = builder.insert_element(ir.Constant(v4, None), w, ir.IntType(32)(0))
-            wv = builder.shuffle_vector(wv, ir.Constant(v4, None),
-                                        ir.Constant(ir.VectorType(ir.IntType(32), 4), [0] * 4))
-            fma4 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4, v4, v4]),
-                                                  "llvm.fmuladd.v4f64")
-            fma1 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fmuladd.f64")
+            wv = builder.insert_element(ir.Constant(_V4, None), w, _I32(0))
+            wv = builder.shuffle_vector(wv, ir.Constant(_V4, None), ir.Constant(ir.VectorType(_I32, 4), [0] * 4))
+            fma4 = _fmuladd(builder, _V4)
+            fma1 = _fmuladd(builder, _F64)
             for off in range(0, n - n % 4, 4):
-                pa = builder.bitcast(builder.gep(ap, [i64(off)]), v4.as_pointer())
-                pv = builder.bitcast(builder.gep(vp, [i64(off)]), v4.as_pointer())
-                builder.store(builder.call(fma4, [wv, builder.load(pv, align=8), builder.load(pa, align=8)]), pa,
+                pa = builder.bitcast(builder.gep(ap, [_I64(off)]), _V4.as_pointer())
+                builder.store(builder.call(fma4, [wv, _load4(builder, vp, off), builder.load(pa, align=8)]), pa,
                               align=8)
             for off in range(n - n % 4, n):
-                pa = builder.gep(ap, [i64(off)])
-                pv = builder.gep(vp, [i64(off)])
+                pa = builder.gep(ap, [_I64(off)])
+                pv = builder.gep(vp, [_I64(off)])
                 builder.store(builder.call(fma1, [w, builder.load(pv), builder.load(pa)]), pa)
             return context.get_dummy_value()
 
@@ -981,27 +1006,18 @@ def _dot_intrinsic(n: int):  # type: ignore[no-untyped-def]
 
         def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
             xty, _, yty, _ = signature.args
-            i64 = ir.IntType(64)
-            xa = context.make_array(xty)(context, builder, args[0])
-            ya = context.make_array(yty)(context, builder, args[2])
-            xp = cgutils.get_item_pointer(context, builder, xty, xa, [args[1]], wraparound=False, boundscheck=False)
-            yp = cgutils.get_item_pointer(context, builder, yty, ya, [args[3]], wraparound=False, boundscheck=False)
-            d = ir.DoubleType()
-            v4 = ir.VectorType(d, 4)
-            fma4 = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4, v4, v4]),
-                                                  "llvm.fmuladd.v4f64")
+            xp = _elem_ptr(context, builder, xty, args[0], args[1])
+            yp = _elem_ptr(context, builder, yty, args[2], args[3])
+            fma4 = _fmuladd(builder, _V4)
             acc = None
             for off in range(0, n, 4):
-                px = builder.bitcast(builder.gep(xp, [i64(off)]), v4.as_pointer())
-                py = builder.bitcast(builder.gep(yp, [i64(off)]), v4.as_pointer())
-                lx = builder.load(px, align=8)
-                ly = builder.load(py, align=8)
+                lx = _load4(builder, xp, off)
+                ly = _load4(builder, yp, off)
                 acc = builder.fmul(lx, ly) if acc is None else builder.call(fma4, [lx, ly, acc])
-            i32 = ir.IntType(32)
-            lo = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(i32, 2), [0, 1]))
-            hi = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(i32, 2), [2, 3]))
+            lo = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(_I32, 2), [0, 1]))
+            hi = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(_I32, 2), [2, 3]))
             s2 = builder.fadd(lo, hi)
-            return builder.fadd(builder.extract_element(s2, i32(0)), builder.extract_element(s2, i32(1)))
+            return builder.fadd(builder.extract_element(s2, _I32(0)), builder.extract_element(s2, _I32(1)))
 
         return sig, codegen
 
@@ -1009,28 +1025,18 @@ def _dot_intrinsic(n: int):  # type: ignore[no-untyped-def]
     return intrinsic(dot)
 
 
-_dot4, _dot8, _dot12, _dot16 = (_dot_intrinsic(n) for n in (4, 8, 12, 16))
-_dot20, _dot24, _dot28, _dot32 = (_dot_intrinsic(n) for n in (20, 24, 28, 32))
+_dot4 = _dot_intrinsic(4)
+_dot8 = _dot_intrinsic(8)
 
 
 @njit(cache=True, inline="always")
 def _dot4n(n4: int, x: np.ndarray, ix: int | np.uint64, y: np.ndarray, iy: int | np.uint64) -> float:
-    """``sum_k x[ix + k] y[iy + k]`` over k < n4, n4 in 4, 8, .., 32."""
-    if n4 == 8:
-        return _dot8(x, ix, y, iy)  # type: ignore[no-any-return]
-    if n4 == 12:
-        return _dot12(x, ix, y, iy)  # type: ignore[no-any-return]
-    if n4 == 4:
-        return _dot4(x, ix, y, iy)  # type: ignore[no-any-return]
-    if n4 == 16:
-        return _dot16(x, ix, y, iy)  # type: ignore[no-any-return]
-    if n4 == 20:
-        return _dot20(x, ix, y, iy)  # type: ignore[no-any-return]
-    if n4 == 24:
-        return _dot24(x, ix, y, iy)  # type: ignore[no-any-return]
-    if n4 == 28:
-        return _dot28(x, ix, y, iy)  # type: ignore[no-any-return]
-    return _dot32(x, ix, y, iy)  # type: ignore[no-any-return]
+    """``sum_k x[ix + k] y[iy + k]`` over k < n4, n4 in 8, 12, .., 32: one eight-wide dot product and one
+    four-wide one per further four terms."""
+    s: float = _dot8(x, ix, y, iy)
+    for off in range(8, n4, 4):
+        s += _dot4(x, ix + off, y, iy + off)
+    return s
 
 
 _IF = tuple(1.0 / math.factorial(k) for k in range(14))  # 1 / k!
@@ -1208,16 +1214,7 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
             kA = k0
             kB = k0 - 1
             if use_q:
-                r0 = c2in - dx * dx - dy * dy
-                r1 = c2in - (dx - ex) * (dx - ex) - (dy - ey) * (dy - ey)
-                if r0 > 0.0 and r1 > 0.0:
-                    r0 = math.sqrt(r0)
-                    r1 = math.sqrt(r1)
-                    ka = max(k0, int(math.ceil((max(-r0, ez - r1) - gz0) * ihz - 0.5)))
-                    kc_ = min(k1, int(math.floor((min(r0, ez + r1) - gz0) * ihz - 0.5)))
-                    if kc_ >= ka:
-                        kA = ka
-                        kB = kc_
+                kA, kB = _interior_run(dx, dy, ex, ey, ez, c2in, gz0, ihz, k0, k1)
             runs[nr, 0] = i * sx + j * sy + k0 * nch + ch0
             runs[nr, 1] = kA - k0
             runs[nr, 2] = kB - kA + 1
