@@ -1097,8 +1097,8 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
     1. per grid column, the cells within c of the segment: the column's z-interval inside the capsule
        (the hull of its parts in the two end spheres and the cylinder, computed for a capsule grown by
        1e-10 c^2, so that rounding only ever adds cells of zero weight; :func:`_column_range` first drops
-       the columns that miss it), split into the run of cells within c of *both* segment ends (found in closed form from a sphere shrunk by
-       1e-10 c^2, so that rounding can only send a cell to the closed form) and the rest. Inside the run
+       the columns that miss it), split into the run of cells within c of *both* segment ends
+       (:func:`_interior_run`) and the rest. Inside the run
        the whole segment is inside the kernel's support, the integrand is a smooth Gaussian in s, and the
        weight is a Gauss-Legendre sum over ``nq = 6 + ceil(2 L / w)`` nodes of products of per-axis
        Gaussian factors (tables ``tq`` built once per segment by :func:`_exp_poly`; a four-wide dot
@@ -1235,11 +1235,11 @@ def _seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, accf: np.ndar
             if kB >= kA:
                 rowy = tstride + np.uint64(j - i0[1]) * ms
                 for q in range(nq4):
-                    fxy[q] = wq[q] * tq[rowx + np.uint64(q)] * tq[rowy + np.uint64(q)]
+                    fxy[q] = A * wq[q] * tq[rowx + np.uint64(q)] * tq[rowy + np.uint64(q)]
                 rowz = np.uint64(2) * tstride + np.uint64(kA - kb) * ms
                 uq = np.uint64(nqc)
                 for t in range(np.uint64(kB - kA + 1)):
-                    WQ[uq + t] = A * _dot4n(nq4, fxy, 0, tq, rowz + t * ms)
+                    WQ[uq + t] = _dot4n(nq4, fxy, 0, tq, rowz + t * ms)
                 nqc += kB - kA + 1
     for t in range(np.uint64(npt)):
         dn = DN[t]
