@@ -19,7 +19,7 @@ elif [ "${RERUN:-0}" != 1 ] && [ -n "$(latest_time "$RUN_DIR")" ] \
     CASE=$RUN_DIR
     echo "== $RUN_DIR already holds t = $(latest_time "$RUN_DIR") (RERUN=1 to run OpenFOAM again)"
 elif ! command -v "$solver" >/dev/null 2>&1 || ! command -v blockMesh >/dev/null 2>&1; then
-    echo "error: $solver / blockMesh not on PATH: install Debian's openfoam (ci/install_openfoam.sh)," >&2
+    echo "error: $solver / blockMesh not on PATH: install Debian's openfoam (ci/install_system.sh)," >&2
     echo "       or coarse-grain an existing run: DATA=/path/to/$name ./run.sh" >&2
     exit 1
 else

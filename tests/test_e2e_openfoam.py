@@ -2,7 +2,7 @@
 
 The case (``tests/e2e/make_tiny_case.py``, a synthetic set-up run by the real solver): 200 polydisperse
 spheres falling onto the floor of a box that is cyclic in x and walled in z, written at 5 times. Running
-it needs Debian's ``openfoam`` package (``ci/install_openfoam.sh``); without it every test here skips.
+it needs Debian's ``openfoam`` package (``ci/install_system.sh``); without it every test here skips.
 
 What is checked, at every written time:
 
@@ -44,7 +44,7 @@ pytestmark = [
     pytest.mark.slow,
     pytest.mark.skipif(
         shutil.which(SOLVER) is None or shutil.which("blockMesh") is None,
-        reason=f"{SOLVER} / blockMesh not on PATH (install Debian's openfoam package: ci/install_openfoam.sh)",
+        reason=f"{SOLVER} / blockMesh not on PATH (install Debian's openfoam package: ci/install_system.sh)",
     ),
 ]
 

@@ -13,7 +13,7 @@
 #   TIMES           demcg time selection (default "0.8*END_TIME:END_TIME", i.e. 1.6:2, at rest)
 #   RERUN=1         re-run OpenFOAM even if RUN_DIR already holds END_TIME
 #   DATA            an existing case to coarse-grain instead of running OpenFOAM
-# OpenFOAM: Debian's `openfoam` package (ci/install_openfoam.sh). Its etc/bashrc is not needed (and broken);
+# OpenFOAM: Debian's `openfoam` package (ci/install_system.sh). Its etc/bashrc is not needed (and broken);
 # WM_PROJECT_DIR=/usr/share/openfoam is enough.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)

@@ -142,7 +142,8 @@ class PolyMesh:
         nf = sizes.size
         fid = np.repeat(np.arange(nf), sizes)
         local = np.arange(fp.size) - off[fid]
-        nxt = fp[off[fid] + (local + 1) % sizes[fid]]
+        step = (local + 1) % sizes[fid]  # a name of its own: mypy types the inline sum as float64
+        nxt = fp[off[fid] + step]
         pts = p[fp]
         fcentre = np.zeros((nf, 3))
         np.add.at(fcentre, fid, pts)
