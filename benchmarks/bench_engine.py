@@ -27,8 +27,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.special import erf
 
-from demcg.grid import UniformGrid
 from demcg.kernels import Gaussian, Heaviside, Kernel, Lucy
+from demcg.meshes.uniform import UniformGrid
 from demcg.snapshot import Snapshot
 
 

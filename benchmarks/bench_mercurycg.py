@@ -88,8 +88,8 @@ def child(data: Path, n_snap: int, dask: bool) -> dict[str, Any]:
     import numba
 
     import demcg
-    from demcg.grid import UniformGrid
     from demcg.kernels import Gaussian
+    from demcg.meshes.uniform import UniformGrid
     from demcg.parallel import SnapshotSeries
 
     out: dict[str, Any] = {"threads": numba.config.NUMBA_NUM_THREADS, "layer": None}

@@ -148,8 +148,8 @@ def child_dask() -> dict[str, Any]:
 def child_prefetch(repeats: int) -> dict[str, Any]:
     import demcg
     from demcg import parallel
-    from demcg.grid import UniformGrid
     from demcg.kernels import Gaussian
+    from demcg.meshes.uniform import UniformGrid
 
     case = Path(demcg.__file__).parent / "data" / "demo_chute"
     first = demcg.read(case, "first")

@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 import demcg.engine.uniform as eng
-import demcg.grid as gridmod
+import demcg.meshes.uniform as gridmod
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_engine import grids, packing  # noqa: E402

@@ -83,8 +83,8 @@ def test_fields_time_average_compression_and_width_in_diameters(
     assert "u_se" in ds.cell_data.keys() and "sigma_se" in ds.cell_data.keys()
     # a time-averaged x-profile of particle 0 (velocity 1, 2, 3 m/s): u_se = std([1,2,3])/sqrt(3) where
     # only particle 0 contributes
-    from demcg.grid import UniformGrid
     from demcg.kernels import Gaussian
+    from demcg.meshes.uniform import UniformGrid
 
     grid = UniformGrid(BOUNDS[0], BOUNDS[1], (4,), average=("y", "z"))
     ref = demcg_coarse_grain([synthetic(k) for k in range(3)], grid, Gaussian(width=0.006), sign="compression")
@@ -161,8 +161,8 @@ def test_bad_options_are_one_line_errors(args: list[str], message: str, tmp_path
 @pytest.mark.skipif(not (DEMO / "5").is_dir(), reason="demo_chute not bundled")
 def test_demo_chute_profile_matches_the_api(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from demcg.api import coarse_grain
-    from demcg.grid import UniformGrid
     from demcg.kernels import Heaviside
+    from demcg.meshes.uniform import UniformGrid
 
     path = tmp_path / "chute.csv"
     rc, _, err = run(["profile", DEMO, "--axis", "y", "--bins", "10", "--kernel", "heaviside",

@@ -31,13 +31,13 @@ DOCTEST_FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 NO_DOCTEST = {"demcg.__main__"}
 # modules that reference/api.md must document as soon as they exist (they were written in parallel)
 PENDING_API_MODULES = (
-    "demcg.kernels", "demcg.grid", "demcg.mesh_vtk", "demcg.fields", "demcg.api", "demcg.analysis.fits",
-    "demcg.parallel", "demcg.compat",
+    "demcg.kernels", "demcg.meshes.uniform", "demcg.meshes.vtk", "demcg.meshes.openfoam", "demcg.fields",
+    "demcg.api", "demcg.analysis.fits", "demcg.parallel", "demcg.validation",
 )
 # modules that are not part of the documented API (command-line front ends and engine/reader internals);
 # every other module of the package must have an entry on the API page
 INTERNAL_MODULES = re.compile(
-    r"^demcg\.(__main__|cli(\..*)?|engine|engine\.(items|kfuncs|uniform|unstructured)|analysis"
+    r"^demcg\.(__main__|_version|cli(\..*)?|engine|engine\.(?!sums$).*|analysis"
     r"|readers\.openfoam\.(case|cloud|forces|lists|mesh))$"
 )
 
@@ -174,8 +174,11 @@ def _mathjax_node() -> str | None:
     node = shutil.which("node")
     if node is None:
         return None
+    local = ROOT / ".ci-node" / "node_modules"  # where ci/install_system.sh puts it
+    if local.is_dir() and str(local) not in os.environ.get("NODE_PATH", "").split(os.pathsep):
+        os.environ["NODE_PATH"] = os.pathsep.join(p for p in (os.environ.get("NODE_PATH"), str(local)) if p)
     probe = subprocess.run([node, "-e", "require.resolve('mathjax-full/js/mathjax.js')"],
-                           capture_output=True, text=True, timeout=60)
+                           capture_output=True, text=True, timeout=60, env=os.environ.copy())
     return node if probe.returncode == 0 else None
 
 
@@ -186,7 +189,8 @@ def test_math_typesets_with_mathjax(site: Path, tmp_path: Path) -> None:
 
     node = _mathjax_node()
     if node is None:
-        pytest.skip("node with mathjax-full not available (npm install mathjax-full@3; set NODE_PATH)")
+        pytest.skip("node with mathjax-full not available (bash ci/install_system.sh, or npm install mathjax-full@3 "
+                    "and set NODE_PATH)")
     items = []
     for page in sorted(site.rglob("index.html")):
         text = page.read_text(encoding="utf-8")

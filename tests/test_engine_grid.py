@@ -13,8 +13,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from demcg.errors import ParameterError
-from demcg.grid import UniformGrid
 from demcg.kernels import Gaussian, Heaviside, Linear, Lucy
+from demcg.meshes.uniform import UniformGrid
 from demcg.snapshot import Snapshot
 
 
@@ -478,7 +478,7 @@ def test_coarse_grain_exclude_fixed_equals_the_grid_deposit():
     assert coarse_grain(snap, grid, k).attrs["fixed_particles"] == "particles"
     import pyvista as pv
 
-    from demcg.mesh_vtk import Mesh
+    from demcg.meshes.vtk import Mesh
 
     with pytest.raises(ParameterError, match="exclude_fixed needs a UniformGrid"):
         coarse_grain(snap, Mesh(pv.ImageData(dimensions=(3, 3, 3), spacing=(2, 2, 3))), k, exclude_fixed=True)

@@ -21,8 +21,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from demcg.errors import ParameterError
-from demcg.grid import UniformGrid
 from demcg.kernels import Gaussian, Heaviside, Lucy
+from demcg.meshes.uniform import UniformGrid
 from demcg.snapshot import Snapshot
 
 SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -165,7 +165,7 @@ def test_unstructured_mesh_not_overlapping_or_too_short_period_raises() -> None:
     import pyvista as pv
 
     from demcg.api import coarse_grain
-    from demcg.mesh_vtk import Mesh
+    from demcg.meshes.vtk import Mesh
 
     snap = _random_snapshot(3, 40, 20, np.array([0.1, 0.1, 0.1]))
     lo = snap.lower

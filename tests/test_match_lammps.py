@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demcg import compat as C
+from demcg import validation as C
 from demcg.api import coarse_grain
 from demcg.kernels import Heaviside
 from demcg.readers import lammps as L

@@ -4,7 +4,7 @@ Always run: the committed first snapshot (t = 32.5065) of the shared chute run (
 against the matching first blocks of MercuryCG's per-snapshot Z profiles with Gauss (W = 0.5), Lucy
 (c = 1.5) and Heaviside (c = 0.5) kernels (tests/fixtures/mercury, tests/fixtures/match), and a
 translation test showing that demcg's own default is right at periodic faces while MercuryCG's
-(reproduced by ``compat.mercurycg_sums(images=False)``) is not.
+(reproduced by ``validation.mercurycg_sums(images=False)``) is not.
 
 With /work/shared (``shared`` marker): every MercuryCG run listed in shared/data/mercury/chute/README.txt
 (Z Gauss/Lucy/Heaviside/Linear per snapshot and time-averaged, the whole-box O average, the XYZ Gauss
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demcg import compat as C
+from demcg import validation as C
 from demcg.readers import mercury as M
 from demcg.snapshot import Contacts, Particles, Snapshot
 from shared_data import shared_root
@@ -228,8 +228,8 @@ def test_mercury_visit_clips_gauss_weight_to_mercurycg_cells() -> None:
     # synthetic: random segments on a 3-D grid; with mercury_visit=True the MercuryCG Gauss weight is kept
     # exactly at the cells whose centre is within the cutoff of the segment's bounding box (per axis)
     from demcg.errors import ParameterError
-    from demcg.grid import UniformGrid
     from demcg.kernels import Gaussian, Heaviside
+    from demcg.meshes.uniform import UniformGrid
 
     rng = np.random.default_rng(7)
     n = 12

@@ -25,8 +25,8 @@ from demcg.api import coarse_grain
 from demcg.engine.sums import SUM_NAMES, Sums
 from demcg.errors import InputError, ParameterError
 from demcg.fields import Fields
-from demcg.grid import UniformGrid
 from demcg.kernels import Gaussian, Heaviside, Lucy
+from demcg.meshes.uniform import UniformGrid
 
 DEMO = Path(demcg.__file__).parent / "data" / "demo_chute"
 TOL = 1e-12

@@ -23,9 +23,10 @@ from demcg.analysis.rheology import (
     write_rheology_csv,
 )
 from demcg.errors import ParameterError
-from demcg.grid import UniformGrid
 from demcg.kernels import Gaussian, Heaviside, Lucy
+from demcg.meshes.uniform import UniformGrid
 from demcg.snapshot import Snapshot
+from shared_data import shared_root
 
 DEMO = Path(demcg.__file__).parent / "data" / "demo_chute"
 BOX = 0.1
@@ -72,7 +73,7 @@ def test_compiled_grid_path_equals_pair_path() -> None:
 
 def test_kernel_sum_matches_engine_on_openfoam_mesh() -> None:
     """Real demo chute on its own OpenFOAM mesh (cyclic x, z; support wider than half the z period)."""
-    from demcg.mesh_vtk import OpenFOAMMesh
+    from demcg.meshes.openfoam import OpenFOAMMesh
 
     mesh = OpenFOAMMesh(DEMO)
     snap = demcg.read(DEMO, "latest")
@@ -84,7 +85,7 @@ def test_kernel_sum_matches_engine_on_openfoam_mesh() -> None:
 
 def test_kernel_sum_matches_engine_2d_silo() -> None:
     """Real 2-D silo fixture (empty z): in-plane kernel / thickness, zero gradient along the empty axis."""
-    from demcg.mesh_vtk import OpenFOAMMesh
+    from demcg.meshes.openfoam import OpenFOAMMesh
 
     case = Path(__file__).parent / "fixtures" / "openfoam" / "silo"
     snap = demcg.read(case, "latest")
@@ -236,7 +237,7 @@ def test_bad_inputs() -> None:
     s = _random_snapshot(50)
     with pytest.raises(ParameterError, match="analytic gradient"):
         gradient_sums(s, UniformGrid([0, 0, 0], [BOX] * 3, (2, 2, 2)), Heaviside())
-    from demcg.mesh_vtk import OpenFOAMMesh
+    from demcg.meshes.openfoam import OpenFOAMMesh
 
     with pytest.raises(ParameterError, match="finite differences need a UniformGrid"):
         coarse_grain_rheology(demcg.read(DEMO, "latest"), OpenFOAMMesh(DEMO), Heaviside())
@@ -293,7 +294,7 @@ def test_cli_rheology_then_fit_mui(tmp_path: Path) -> None:
     assert main(["rheology", str(DEMO), "-o", str(csv), "--mu", "yz", "-q"]) == 2
 
 
-SHARED_CHUTE = Path(__file__).resolve().parents[2] / "shared" / "data" / "openfoam" / "chute"
+SHARED_CHUTE = (shared_root() or Path(__file__).resolve().parents[2] / "shared") / "data" / "openfoam" / "chute"
 
 
 @pytest.mark.shared

@@ -394,8 +394,8 @@ def test_empty_cloud_is_valid(style: str, tmp_path: Path) -> None:
     assert readers.read(root, time=1.9).particles.n == 624
     # coarse-graining the empty snapshot gives zero fields (not NaN, not an error)
     from demcg.api import coarse_grain
-    from demcg.grid import UniformGrid
     from demcg.kernels import Gaussian, Heaviside
+    from demcg.meshes.uniform import UniformGrid
 
     grid = UniformGrid.from_snapshot(s, shape=(5, 7))
     for kernel in (Heaviside(), Gaussian(width=0.005, mode="cell")):

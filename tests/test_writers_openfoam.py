@@ -21,7 +21,7 @@ from demcg.analysis.rheology import coarse_grain_rheology, rheology_arrays
 from demcg.cli import main
 from demcg.errors import ParameterError
 from demcg.kernels import Gaussian, Heaviside
-from demcg.mesh_vtk import OpenFOAMMesh
+from demcg.meshes.openfoam import OpenFOAMMesh
 from demcg.writers.openfoam import foam_name, time_directory, write_foam_field, write_openfoam
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -165,7 +165,7 @@ def test_writer_refusals(chute: tuple[Path, Any, Any], tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match="unknown"):
         write_openfoam(f, names=["nope"])
     grid_f = demcg.coarse_grain(demcg.read(case, "latest"),
-                                demcg.grid.UniformGrid([0, 0, 0], [0.05, 0.25, 0.015], (2, 2, 2)), Heaviside())
+                                demcg.meshes.uniform.UniformGrid([0, 0, 0], [0.05, 0.25, 0.015], (2, 2, 2)), Heaviside())
     with pytest.raises(ParameterError, match="OpenFOAMMesh"):
         write_openfoam(grid_f, case)
     assert foam_name("u") == "U.cg" and foam_name("rho", "") == "rho"

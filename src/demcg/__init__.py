@@ -14,16 +14,15 @@ Units are SI throughout; stress is the Cauchy stress (tension-positive) unless `
 
 from __future__ import annotations
 
+from ._version import __version__
 from .api import coarse_grain, time_smooth
 from .errors import DemcgError, InputError, ParameterError
 from .fields import Fields
-from .grid import UniformGrid
 from .kernels import Gaussian, Heaviside, Linear, Lucy
-from .mesh_vtk import Mesh, OpenFOAMMesh
+from .meshes import Mesh, OpenFOAMMesh
+from .meshes.uniform import UniformGrid
 from .readers import list_times, read, read_series
 from .snapshot import Contacts, Particles, Snapshot, Walls
-
-__version__ = "0.1.0"
 
 __all__ = [
     "DemcgError",

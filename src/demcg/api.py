@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 from . import interrupt, parallel
 from .errors import ParameterError
 from .fields import Fields, check_names, check_sign
-from .grid import UniformGrid
+from .meshes.uniform import UniformGrid
 from .snapshot import Snapshot
 
 if TYPE_CHECKING:
@@ -36,10 +36,10 @@ def check_support_and_overlap(mesh: Any, snap: Snapshot, kernel: Any) -> None:
     """Raise :class:`ParameterError` when the fields could only be wrong or empty.
 
     * the kernel support is wider than a periodic length along an axis the mesh resolves (the engines
-      add the images one period away, no further; :class:`~demcg.grid.UniformGrid` needs half of it);
+      add the images one period away, no further; :class:`~demcg.meshes.uniform.UniformGrid` needs half of it);
     * no particle lies within the kernel support of the mesh's bounding box (non-periodic axes).
 
-    :class:`~demcg.grid.UniformGrid` does the same checks itself; this covers every other mesh.
+    :class:`~demcg.meshes.uniform.UniformGrid` does the same checks itself; this covers every other mesh.
     """
     import numpy as np
 

@@ -24,8 +24,8 @@ import numpy as np
 from .analysis.binning import binned_particle_mean
 from .analysis.fits import BagnoldFit, fit_bagnold
 from .api import coarse_grain
-from .grid import UniformGrid
 from .kernels import Gaussian
+from .meshes.uniform import UniformGrid
 from .readers import list_times, read_series
 from .readers.openfoam import demo_case
 from .writers.atomic import atomic_write_text

@@ -26,7 +26,7 @@ Time series
     each run to a worker.
 
 One large snapshot (:func:`deposit_blocks`)
-    On a :class:`~demcg.grid.UniformGrid` the cells are split into blocks along one resolved axis (the
+    On a :class:`~demcg.meshes.uniform.UniformGrid` the cells are split into blocks along one resolved axis (the
     one with the most cells, block edges chosen to balance particles + contacts). Each block receives
     the particles, pair contacts and wall contacts whose kernel footprint can reach it (a halo one
     kernel support wide, periodic images included) and deposits onto its own sub-range of cells
@@ -56,7 +56,7 @@ from numpy.typing import NDArray
 from .averaging import TimeAverager
 from .engine.sums import SUM_NAMES, Sums
 from .errors import DemcgError, InputError, ParameterError
-from .grid import UniformGrid as _UniformGrid
+from .meshes.uniform import UniformGrid as _UniformGrid
 from .snapshot import Contacts, Particles, Snapshot, Walls
 
 if TYPE_CHECKING:
@@ -621,7 +621,7 @@ def _merge_blocks(grid: Any, axis: int, edges: Sequence[int], parts: Sequence[Su
 
 def deposit_blocks(grid: Any, snap: Snapshot, kernel: Any, contacts: str = "line", scheduler: Any = None,
                    n_blocks: int | None = None, axis: int | None = None, exclude_fixed: bool = False) -> Sums:
-    """Deposit one snapshot on a :class:`~demcg.grid.UniformGrid` as independent spatial blocks.
+    """Deposit one snapshot on a :class:`~demcg.meshes.uniform.UniformGrid` as independent spatial blocks.
 
     Parameters
     ----------

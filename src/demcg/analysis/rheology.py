@@ -21,7 +21,7 @@ gradient then misses the cutoff-shell term, a relative bias ``B = A_D f(c) c^D o
 ``B`` = 2.7 % for a 1-D profile (two axes averaged), 8.2 % in 3-D; with cutoff 5w it is 1.5e-5 and
 1.2e-4. Rheology therefore uses cutoff 5 (``demcg rheology``) or Lucy; :func:`coarse_grain_rheology`
 warns when ``B > 1e-3``. Periodic images and averaged axes are treated as in the engine
-(:mod:`demcg.grid`: the kernel of the resolved axes divided by the extent of the averaged axes, whose
+(:mod:`demcg.meshes.uniform`: the kernel of the resolved axes divided by the extent of the averaged axes, whose
 gradient components are zero; 2-D snapshots: in-plane kernel divided by the thickness).
 
 These sums are computed here in one extra pass over the particles (a compiled numba loop over the
@@ -31,7 +31,7 @@ is not touched.
 Finite differences (documented fallback)
 ----------------------------------------
 Heaviside (cell binning or top-hat) and ``mode="cell"`` kernels have no pointwise gradient: on a
-:class:`~demcg.grid.UniformGrid` the gradients of ``rho`` and ``rho u`` are then taken with
+:class:`~demcg.meshes.uniform.UniformGrid` the gradients of ``rho`` and ``rho u`` are then taken with
 ``numpy.gradient`` (second-order central differences inside, second-order one-sided at the grid's ends,
 ``edge_order=2``; averaged axes have zero derivative), and ``L`` follows from the same quotient rule. On
 unstructured meshes that case raises :class:`~demcg.errors.ParameterError`.
@@ -199,7 +199,7 @@ def _weight_grad(kind: str, r: FloatArray, r2: FloatArray, A: float, c: float, w
 
 def _geometry(snapshot: Snapshot, mesh: MeshBase) -> tuple[FloatArray, NDArray[np.bool_], float]:
     """Evaluation points, resolved-axes mask and the 1/(averaged extent) scale, as the engine uses them."""
-    from ..grid import UniformGrid
+    from ..meshes.uniform import UniformGrid
 
     res = np.ones(3, dtype=bool)
     scale = 1.0
@@ -363,7 +363,7 @@ def gradient_sums(snapshot: Snapshot, mesh: MeshBase, kernel: Any, chunk: int | 
         return out
     m = part.mass
     mv = part.mass[:, None] * part.velocity
-    from ..grid import UniformGrid
+    from ..meshes.uniform import UniformGrid
 
     if method not in ("auto", "grid", "pairs"):
         raise ParameterError(f"method must be auto, grid or pairs, got {method!r}")
@@ -439,7 +439,7 @@ def shear_rate(D: FloatArray, dim: int = 3, empty_axis: int | None = None) -> Fl
 
 def _fd_gradients(fields: Fields) -> tuple[FloatArray, FloatArray]:
     """Finite-difference grad rho (C, 3) and grad(rho u) (C, 3, 3) on a UniformGrid (numpy.gradient)."""
-    from ..grid import UniformGrid
+    from ..meshes.uniform import UniformGrid
 
     mesh = fields.mesh
     if not isinstance(mesh, UniformGrid):
@@ -661,7 +661,7 @@ def coarse_grain_rheology(
     check_sign(sign)
     if contacts not in CONTACT_MODES:
         raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
-    from ..grid import UniformGrid
+    from ..meshes.uniform import UniformGrid
 
     analytic = has_analytic_gradient(kernel)
     if not analytic and not isinstance(mesh, UniformGrid):

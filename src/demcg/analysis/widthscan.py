@@ -215,8 +215,8 @@ def scan_widths(
     """
     from ..averaging import TimeAverager
     from ..fields import FIELD_KIND, derive
-    from ..grid import UniformGrid
     from ..kernels import Gaussian
+    from ..meshes.uniform import UniformGrid
     from ..snapshot import Snapshot
     from .profiles import bed_limits
 

@@ -119,12 +119,12 @@ def make_kernel(name: str, width: float | None, cutoff: float, mode: str | None)
 
 def uniform_grid(snapshot: Snapshot, lower: np.ndarray | None, upper: np.ndarray | None,
                  counts: tuple[int, int, int], average: tuple[str, ...]) -> Any:
-    """A :class:`demcg.grid.UniformGrid` on ``[lower, upper]`` (default: the snapshot's domain).
+    """A :class:`demcg.meshes.uniform.UniformGrid` on ``[lower, upper]`` (default: the snapshot's domain).
 
     ``counts`` are taken along the resolved axes; a 2-D snapshot's empty axis is always averaged over
     the domain thickness.
     """
-    from ..grid import UniformGrid
+    from ..meshes.uniform import UniformGrid
 
     lo = snapshot.lower.copy() if lower is None else np.asarray(lower, dtype=np.float64).copy()
     hi = snapshot.upper.copy() if upper is None else np.asarray(upper, dtype=np.float64).copy()
@@ -141,11 +141,11 @@ def uniform_grid(snapshot: Snapshot, lower: np.ndarray | None, upper: np.ndarray
 
 
 def vtk_mesh(path: Path) -> Any:
-    """A :class:`demcg.mesh_vtk.Mesh` from any file pyvista reads."""
+    """A :class:`demcg.meshes.vtk.Mesh` from any file pyvista reads."""
     import pyvista as pv
 
     from ..errors import InputError
-    from ..mesh_vtk import Mesh
+    from ..meshes.vtk import Mesh
 
     if not path.exists():
         raise InputError(path, "no such mesh file")
@@ -157,8 +157,8 @@ def vtk_mesh(path: Path) -> Any:
 
 
 def openfoam_mesh(case: Path) -> Any:
-    """A :class:`demcg.mesh_vtk.OpenFOAMMesh` of the case's own mesh."""
-    from ..mesh_vtk import OpenFOAMMesh
+    """A :class:`demcg.meshes.openfoam.OpenFOAMMesh` of the case's own mesh."""
+    from ..meshes.openfoam import OpenFOAMMesh
 
     return OpenFOAMMesh(case)
 

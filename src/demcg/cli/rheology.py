@@ -54,7 +54,7 @@ def rheology_command(
     """
     from .. import readers
     from ..analysis.rheology import coarse_grain_rheology, write_rheology_csv
-    from ..grid import UniformGrid
+    from ..meshes.uniform import UniformGrid
     from .fields import make_kernel, parse_axis, parse_width
 
     ax = parse_axis(axis)
@@ -198,7 +198,7 @@ def write_openfoam_command(
     from .. import readers
     from ..analysis.rheology import coarse_grain_rheology, rheology_arrays
     from ..fields import check_names, check_sign
-    from ..mesh_vtk import OpenFOAMMesh
+    from ..meshes.openfoam import OpenFOAMMesh
     from ..writers.openfoam import write_openfoam
     from .fields import make_kernel, parse_width
 

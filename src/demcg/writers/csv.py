@@ -54,7 +54,7 @@ def _coord_columns(fields: Fields) -> list[tuple[str, NDArray[Any], str]]:
 
 def columns(fields: Fields) -> list[tuple[str, NDArray[Any], str]]:
     """The table written by :func:`write_fields`: ``[(column, values (C,), unit), ...]``."""
-    from ..fields import UNITS, components
+    from ..fields.vocab import UNITS, components
 
     cols = _coord_columns(fields)
     names = list(fields.variables) + [f"{n}_se" for n in fields.variables if n in fields.se]

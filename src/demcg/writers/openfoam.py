@@ -1,6 +1,6 @@
 """Write coarse-grained fields into an OpenFOAM case as vol*Fields on the case's own mesh.
 
-The fields must live on :class:`~demcg.mesh_vtk.OpenFOAMMesh` of that case (cell i = OpenFOAM cell i).
+The fields must live on :class:`~demcg.meshes.openfoam.OpenFOAMMesh` of that case (cell i = OpenFOAM cell i).
 Each field becomes ``<time dir>/<name><suffix>`` (default suffix ``.cg``: ``rho.cg``, ``phi.cg``,
 ``U.cg``, ``p.cg``, ``sigma.cg``, ...), written with foamlib (ASCII), atomically (a temporary file in the
 same folder, then ``os.replace``).
@@ -150,7 +150,7 @@ def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind:
     values:
         (C,), (C, 3) or (C, 3, 3) cell values, C = the mesh's cell count.
     mesh:
-        The :class:`~demcg.mesh_vtk.OpenFOAMMesh` (patches for the boundary field).
+        The :class:`~demcg.meshes.openfoam.OpenFOAMMesh` (patches for the boundary field).
     kind:
         ``"sym"`` forces a symmetric tensor; else decided by the shape (and ``symmetric``).
     dimensions:
@@ -200,7 +200,7 @@ def write_openfoam(
     Parameters
     ----------
     fields:
-        Fields computed on :class:`~demcg.mesh_vtk.OpenFOAMMesh` (of ``case``).
+        Fields computed on :class:`~demcg.meshes.openfoam.OpenFOAMMesh` (of ``case``).
     case:
         The case directory (default: the mesh's case).
     time:
@@ -222,8 +222,8 @@ def write_openfoam(
         For time averages, also write the standard errors ``<name>_se<suffix>`` (same class and
         dimensions; NaN, e.g. with one snapshot, written as 0).
     """
-    from ..fields import FIELD_KIND
-    from ..mesh_vtk import OpenFOAMMesh
+    from ..fields.vocab import FIELD_KIND
+    from ..meshes.openfoam import OpenFOAMMesh
 
     mesh = fields.mesh
     if not isinstance(mesh, OpenFOAMMesh):

@@ -118,7 +118,7 @@ def _target(path: Path, ds: Any) -> tuple[Path, Any]:
 
 def write_fields(fields: Fields, path: str | Path) -> Path:
     """Write ``fields`` on its mesh's pyvista dataset to ``path`` (atomically); returns the path written."""
-    from ..fields import FIELD_KIND
+    from ..fields.vocab import FIELD_KIND
 
     mesh = fields.mesh
     ds = mesh.to_pyvista().copy(deep=True)

@@ -34,13 +34,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .engine import kfuncs as kf
-from .engine import uniform as eng
-from .engine.items import channel_group, effective_contact_mode, prepare_items, sums_from_groups
-from .engine.sums import Sums
-from .errors import ParameterError
-from .meshes import MeshBase
-from .snapshot import Snapshot
+from ..engine import kfuncs as kf
+from ..engine import uniform as eng
+from ..engine.items import channel_group, effective_contact_mode, prepare_items, sums_from_groups
+from ..engine.sums import Sums
+from ..errors import ParameterError
+from ..snapshot import Snapshot
+from .base import MeshBase
 
 FloatArray = NDArray[np.float64]
 AXES = ("x", "y", "z")
@@ -263,7 +263,7 @@ class UniformGrid(MeshBase):
             evaluate each contact's line integral only at the cell centres within the kernel cutoff of
             the bounding box of its end points, per axis, as MercuryCG does (point-mode kernels only).
             This only changes ``Gaussian(..., mercury_compatible=True)`` on grids with 2 or 3 resolved
-            axes, whose weight reaches ``sqrt(2)`` cutoffs; see :mod:`demcg.compat`.
+            axes, whose weight reaches ``sqrt(2)`` cutoffs; see :mod:`demcg.validation.mercurycg`.
         out:
             a running sum from :meth:`accumulator`: this snapshot's sums are *added* to it (no new
             accumulator to allocate and zero per snapshot; used for time averages) and the returned

@@ -1,4 +1,4 @@
-"""Evaluation targets of the coarse-graining: uniform grids, any pyvista mesh, an OpenFOAM case's mesh.
+"""The interface of every evaluation mesh (:class:`MeshBase`).
 
 Every mesh derives from :class:`MeshBase` and provides its evaluation points (cell centres or grid
 nodes), their volumes, labelled coordinates for xarray, a pyvista dataset for VTK output, and
@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
-    from .engine.sums import Sums
-    from .snapshot import Snapshot
+    from ..engine.sums import Sums
+    from ..snapshot import Snapshot
 
 FloatArray = NDArray[np.float64]
 
@@ -57,15 +57,3 @@ class MeshBase(ABC):
     def deposit(self, snapshot: Snapshot, kernel: Any, contacts: str = "line") -> Sums:
         """Kernel-weighted sums of ``snapshot`` on this mesh (see :mod:`demcg.engine.sums`)."""
 
-
-def __getattr__(name: str) -> Any:
-    # the concrete meshes live in their own modules; re-exported here lazily (they import MeshBase)
-    if name == "UniformGrid":
-        from .grid import UniformGrid
-
-        return UniformGrid
-    if name in ("Mesh", "OpenFOAMMesh"):
-        from . import mesh_vtk
-
-        return getattr(mesh_vtk, name)
-    raise AttributeError(name)
