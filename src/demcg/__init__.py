@@ -10,19 +10,37 @@ The public API::
     ds = fields.to_xarray()
 
 Units are SI throughout; stress is the Cauchy stress (tension-positive) unless ``sign="compression"``.
+
+The names are loaded on first use (PEP 562), so ``import demcg`` costs almost nothing and a command that
+needs no mesh does not import pyvista, no engine does not import numba, and so on.
 """
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from ._version import __version__
-from .api import coarse_grain, time_smooth
-from .errors import DemcgError, InputError, ParameterError
-from .fields import Fields
-from .kernels import Gaussian, Heaviside, Linear, Lucy
-from .meshes import Mesh, OpenFOAMMesh
-from .meshes.uniform import UniformGrid
-from .readers import list_times, read, read_series
-from .snapshot import Contacts, Particles, Snapshot, Walls
+
+if TYPE_CHECKING:
+    from .api import coarse_grain, time_smooth
+    from .errors import DemcgError, InputError, ParameterError
+    from .fields import Fields
+    from .kernels import Gaussian, Heaviside, Linear, Lucy
+    from .meshes import Mesh, OpenFOAMMesh, UniformGrid
+    from .readers import list_times, read, read_series
+    from .snapshot import Contacts, Particles, Snapshot, Walls
+
+#: public name -> the module that defines it
+_SOURCES: dict[str, str] = {
+    "DemcgError": ".errors", "InputError": ".errors", "ParameterError": ".errors",
+    "Snapshot": ".snapshot", "Particles": ".snapshot", "Contacts": ".snapshot", "Walls": ".snapshot",
+    "read": ".readers", "read_series": ".readers", "list_times": ".readers",
+    "coarse_grain": ".api", "time_smooth": ".api",
+    "Fields": ".fields",
+    "UniformGrid": ".meshes", "Mesh": ".meshes", "OpenFOAMMesh": ".meshes",
+    "Heaviside": ".kernels", "Gaussian": ".kernels", "Lucy": ".kernels", "Linear": ".kernels",
+}
 
 __all__ = [
     "DemcgError",
@@ -47,3 +65,16 @@ __all__ = [
     "Linear",
     "__version__",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    source = _SOURCES.get(name)
+    if source is None:
+        raise AttributeError(f"module 'demcg' has no attribute {name!r}")
+    value = getattr(importlib.import_module(source, __name__), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -12,14 +12,16 @@ import re
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import typer
 
-from .. import readers
 from ..errors import ParameterError
-from ..snapshot import Snapshot
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from ..snapshot import Snapshot
 
 AXES = ("x", "y", "z")
 KERNELS = ("heaviside", "gaussian", "gauss", "lucy", "linear")
@@ -28,6 +30,7 @@ KERNELS = ("heaviside", "gaussian", "gauss", "lucy", "linear")
 # ---------------------------------------------------------------------------- option parsing
 def parse_width(text: str | None, snapshot: Snapshot | None = None) -> float | None:
     """``--width``: metres (``0.005``) or multiples of the mean particle diameter (``1d``, ``2.5d``)."""
+    import numpy as np
     if text is None:
         return None
     s = text.strip().lower()
@@ -64,6 +67,7 @@ def parse_grid(text: str) -> tuple[int, int, int]:
 
 def parse_vector(text: str | None, option: str) -> np.ndarray | None:
     """``--lower x,y,z`` -> (3,) floats [m]."""
+    import numpy as np
     if text is None:
         return None
     try:
@@ -98,6 +102,8 @@ def parse_axis(text: str) -> int:
 
 def make_kernel(name: str, width: float | None, cutoff: float, mode: str | None) -> Any:
     """Build the kernel of the ``--kernel/--width/--cutoff/--mode`` options."""
+    import numpy as np
+
     from .. import kernels
 
     key = name.strip().lower()
@@ -124,6 +130,8 @@ def uniform_grid(snapshot: Snapshot, lower: np.ndarray | None, upper: np.ndarray
     ``counts`` are taken along the resolved axes; a 2-D snapshot's empty axis is always averaged over
     the domain thickness.
     """
+    import numpy as np
+
     from ..meshes.uniform import UniformGrid
 
     lo = snapshot.lower.copy() if lower is None else np.asarray(lower, dtype=np.float64).copy()
@@ -219,6 +227,7 @@ def existing_output(stem: Path, n_cells: int, kernel: Any, contacts: str, sign: 
     resumed series never mixes grids or kernels: a mismatch is a :class:`ParameterError`. An unreadable
     file is recomputed.
     """
+    import numpy as np
     import pyvista as pv
 
     from ..fields import kernel_metadata
@@ -317,6 +326,7 @@ def fields_command(
     times are computed (each snapshot is still read, to know its time), stale temporary files of a
     killed run are removed and the .pvd lists the whole series.
     """
+    from .. import readers
     from ..fields import check_names, check_sign
 
     check_sign(sign)
@@ -400,6 +410,7 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
 
 def _check_smoothing(width: float | None, every: float | None, clashes: list[tuple[str, bool]]) -> None:
     """``--time-smooth`` / ``--smooth-every``: values, and the options they cannot be combined with."""
+    import numpy as np
     if width is None:
         if every is not None:
             raise ParameterError("--smooth-every needs --time-smooth WIDTH")
@@ -415,6 +426,7 @@ def _check_smoothing(width: float | None, every: float | None, clashes: list[tup
 
 def _smoothing_times(case: Path, times: str, every: float | None) -> list[float] | None:
     """The output times of ``--time-smooth``: the selected snapshot times unless ``--smooth-every``."""
+    from .. import readers
     return None if every is not None else readers.select_times(readers.list_times(case), times, case)
 
 
@@ -495,6 +507,9 @@ def profile_command(
     With several times the profile is their time average, with ``_se`` standard-error columns. With
     ``--time-smooth`` it is one profile per output time in one CSV, a ``time`` column first.
     """
+    import numpy as np
+
+    from .. import readers
     from ..api import coarse_grain
     from ..fields import check_names, check_sign
 
@@ -568,6 +583,8 @@ _RATIO_FIELDS = frozenset({"u", "T", "d", "coordination", "fabric"})
 
 def _plot_column(f: Any, column: str) -> tuple[Any, Any, str]:
     """Column ``column`` of the profile's CSV table: (values, standard errors or None, unit)."""
+    import numpy as np
+
     from ..writers.csv import columns
 
     table = {name: (v, unit) for name, v, unit in columns(f)}

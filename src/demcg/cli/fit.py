@@ -9,12 +9,14 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import typer
 
 from ..errors import InputError, ParameterError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 fit_app = typer.Typer(
     name="fit",
@@ -135,6 +137,7 @@ def bagnold_cmd(
 
 # --------------------------------------------------------------------------------------- janssen
 def _pressure(prof: Any) -> np.ndarray:
+    import numpy as np
     p = prof.get("p")
     if p is not None:
         return np.asarray(p, float)
@@ -216,6 +219,7 @@ def _mui_points(prof: Any, d: float | None, rho_p: float | None, column: str) ->
     From a profile: ``gamma_dot = d u / d axis`` (finite differences), ``I = |gamma_dot| d / sqrt(p / rho_p)``,
     ``mu = |sigma_{flow,axis}| / p`` (``tau / p`` if that shear component is absent); bins with p <= 0 drop.
     """
+    import numpy as np
     if "I" in prof and "mu" in prof:
         out = {"I": prof.column("I"), "mu": prof.column("mu"), "coord": prof.coord}
         if "phi" in prof:
@@ -264,6 +268,8 @@ def mui_cmd(
     out: Path | None = typer.Option(None, "--out", help="PNG path (default beside the CSV)."),
 ) -> None:
     """Fit mu(I) = mu_s + (mu_2 - mu_s) / (I0/I + 1) (and phi(I) if phi is given)."""
+    import numpy as np
+
     from ..analysis.fits import fit_mui, fit_phi_i
     from ..analysis.profiles import bed_limits
 

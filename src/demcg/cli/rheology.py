@@ -10,12 +10,14 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import typer
 
 from ..errors import ParameterError
+
+if TYPE_CHECKING:
+    pass
 
 AXES = ("x", "y", "z")
 _WIDTH_HELP = ("Gaussian standard deviation (or Lucy/linear radius) in metres, or in mean particle "
@@ -109,6 +111,8 @@ def scan_width_command(
     Writes OUTPUT/widthscan.json, OUTPUT/widthscan.csv (change per step), OUTPUT/widthscan_profiles.csv
     (the profiles at every width) and OUTPUT/widthscan.png.
     """
+    import numpy as np
+
     from .. import readers
     from ..analysis.widthscan import parse_widths, plot_width_scan, scan_widths
     from ..writers.csv import write_table
