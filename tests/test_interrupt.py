@@ -189,7 +189,8 @@ def test_profile_interrupted_leaves_no_partial_csv(long_case: Path, tmp_path: Pa
     out = tmp_path / "prof"
     out.mkdir()
     csv = out / "profile.csv"
-    csv.write_text("old content\n")  # an existing output must survive an interrupted overwrite
+    old = "# written_by: demcg 0.1.0 (an earlier run)\nold content\n"
+    csv.write_text(old)  # an existing output of demcg's must survive an interrupted overwrite
     # interrupt while the series is being read: when the 3rd time's cloud files are opened
     watch = _Watch([long_case / "4.75" / "lagrangian" / "kinematicCloud"], _Watch.IN_OPEN)
     try:
@@ -205,7 +206,7 @@ def test_profile_interrupted_leaves_no_partial_csv(long_case: Path, tmp_path: Pa
     else:
         assert proc.returncode == 130, err
         assert "Traceback" not in err and err.strip().splitlines()[-1] == "error: interrupted", err
-    assert csv.read_text() == "old content\n"
+    assert csv.read_text() == old
     assert [p.name for p in _visible(out)] == ["profile.csv"]
     if sig == signal.SIGINT:
         assert [p for p in out.iterdir() if p.name.startswith(".")] == []
@@ -303,13 +304,14 @@ def test_sigint_swallowed_by_a_finaliser_still_stops_atomic_writes(tmp_path: Pat
     from demcg.writers.atomic import atomic_write_text
 
     target = tmp_path / "out.csv"
-    target.write_text("old content\n")
+    old = "# written_by: demcg 0.1.0 (an earlier run)\nold content\n"
+    target.write_text(old)
     with interrupt.handling_sigint():
         _swallowed_sigint()
         assert interrupt.pending()
         with pytest.raises(KeyboardInterrupt):
             atomic_write_text(target, "new content\n")
-    assert target.read_text() == "old content\n"
+    assert target.read_text() == old
     assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]  # no temporary file left
     assert signal.getsignal(signal.SIGINT) is not interrupt._handler  # the previous handler is back
     assert not interrupt.pending()  # and the record is gone: library writes after the block go through

@@ -14,6 +14,7 @@ import pyvista as pv
 
 import demcg
 from demcg.api import coarse_grain
+from demcg.errors import OutputError
 from demcg.writers import csv as csv_writer
 from demcg.writers.csv import read_csv
 from demcg.writers.vtk import write_pvd
@@ -183,7 +184,8 @@ def test_csv_any_mesh_has_xyz_columns(tmp_path: Path) -> None:
 # ------------------------------------------------------------------------------------------- atomicity
 def test_interrupted_csv_write_leaves_old_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     path = tmp_path / "p.csv"
-    path.write_text("old content\n")
+    old = "# written_by: demcg 0.1.0 (an earlier run)\nold content\n"
+    path.write_text(old)
     f = coarse_grain(grid_snapshot(), profile_mesh(), None)
 
     def boom(fh: Any, table: Any, precision: int) -> None:
@@ -191,9 +193,9 @@ def test_interrupted_csv_write_leaves_old_file(tmp_path: Path, monkeypatch: pyte
         raise OSError("disk full")
 
     monkeypatch.setattr(csv_writer, "_write_rows", boom)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(OutputError, match="cannot be written: disk full .the existing file is unchanged"):
         f.to_csv(path)
-    assert path.read_text() == "old content\n"
+    assert path.read_text() == old
     assert os.listdir(tmp_path) == ["p.csv"]  # no temporary file left behind
     monkeypatch.undo()
     f.to_csv(path)
@@ -204,19 +206,19 @@ def test_interrupted_vtk_write_leaves_old_file(tmp_path: Path, monkeypatch: pyte
     f = coarse_grain(grid_snapshot(), grid_mesh(), None)
     path = f.to_vtk(tmp_path / "g.vti")
     before = path.read_bytes()
-    original = pv.ImageData.save
+    from demcg.writers import vtk as vtk_writer
 
-    def half_save(self: Any, filename: Any, *args: Any, **kwargs: Any) -> None:
-        Path(filename).write_bytes(before[: len(before) // 3])
+    def half_save(ds: Any, tmp: Path, target: Path) -> None:
+        Path(tmp).write_bytes(before[: len(before) // 3])
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pv.ImageData, "save", half_save)
+    monkeypatch.setattr(vtk_writer, "save_xml", half_save)
     f2 = coarse_grain(grid_snapshot(scale=5.0), grid_mesh(), None)
     with pytest.raises(KeyboardInterrupt):
         f2.to_vtk(path)
     assert path.read_bytes() == before
     assert sorted(os.listdir(tmp_path)) == ["g.vti"]
-    monkeypatch.setattr(pv.ImageData, "save", original)
+    monkeypatch.undo()
     f2.to_vtk(path)
     assert path.read_bytes() != before
 

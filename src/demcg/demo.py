@@ -28,9 +28,9 @@ from .kernels import Gaussian
 from .meshes.uniform import UniformGrid
 from .readers import list_times, read_series
 from .readers.openfoam import demo_case
-from .writers.atomic import atomic_write_text
+from .writers.atomic import atomic_write_text, ensure_folder, mark
 from .writers.csv import write_table
-from .writers.vtk import write_pvd
+from .writers.vtk import write_collection
 
 #: the flowing layer starts at y = 3 d above the corrugation valleys (shared chute README)
 DEMO_BASE = 0.015
@@ -65,7 +65,7 @@ def run_demo(outdir: str | Path = "demcg-demo", case: str | Path | None = None, 
     """Run the demo chain on ``case`` (default: the bundled chute) and write everything into ``outdir``."""
     case_p = Path(case) if case is not None else demo_case()
     out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
+    ensure_folder(out)
     times = list_times(case_p)
     res = DemoResult(outdir=out, times=times)
 
@@ -81,9 +81,11 @@ def run_demo(outdir: str | Path = "demcg-demo", case: str | Path | None = None, 
         f = coarse_grain(snap, map_grid, kernel)
         vtk_paths.append(f.to_vtk(out / f"map_{snap.time:g}.vti"))
     res.files += vtk_paths
-    res.files.append(write_pvd(vtk_paths, times, out / "map.pvd"))
     fmap = coarse_grain(read_series(case_p, times), map_grid, kernel, progress=progress)
     res.files.append(fmap.to_vtk(out / "map_time_average.vti"))
+    # the collection, and an earlier run's other map files go
+    pvd, _ = write_collection(vtk_paths, times, out / "map.pvd", "map", keep=[res.files[-1]])
+    res.files.append(pvd)
 
     # 2. the time-averaged depth profile
     ny = map_grid.shape3[1]
@@ -113,7 +115,8 @@ def run_demo(outdir: str | Path = "demcg-demo", case: str | Path | None = None, 
     ok = np.isfinite(ux) & (n > 0)
     res.raw_fit = fit_bagnold(yc[ok], ux[ok], h=res.fit.h, base=DEMO_BASE, fit_range=rng)
     fit_json = atomic_write_text(out / "bagnold_fit.json", json.dumps(
-        {"coarse_grained": res.fit.to_dict(), "raw": res.raw_fit.to_dict()}, indent=2, default=_json_default))
+        {"written_by": mark(), "coarse_grained": res.fit.to_dict(), "raw": res.raw_fit.to_dict()}, indent=2,
+        default=_json_default))
     res.files.append(fit_json)
 
     # 5. figures

@@ -36,3 +36,21 @@ class InputError(DemcgError):
 
 class ParameterError(DemcgError, ValueError):
     """An option or argument has an invalid value (non-positive width, empty grid, ...)."""
+
+
+class OutputError(DemcgError):
+    """An output cannot be written: its folder is a file or not writable, the disk is full, or the target is
+    a file demcg did not write (which it never replaces without ``--overwrite`` / ``overwrite=True``).
+
+    Parameters
+    ----------
+    path:
+        The output that could not be written.
+    reason:
+        What is wrong, as a short phrase (what was left as it was is part of it).
+    """
+
+    def __init__(self, path: str | Path, reason: str) -> None:
+        self.path = Path(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: {reason}")

@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike
 
 from .analysis.fits import BagnoldFit, JanssenFit, MuIFit, PhiIFit
 from .errors import ParameterError
-from .writers.atomic import atomic_path
+from .writers.atomic import atomic_path, mark
 
 __all__ = ["plot_bagnold", "plot_pressure", "plot_map", "plot_mui", "plot_profile", "plot_space_time",
            "field_label", "save_figure"]
@@ -65,7 +65,7 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
     out = Path(path)
     FigureCanvasAgg(fig)
     with atomic_path(out, suffix=".png") as tmp:
-        fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
+        fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight", metadata={"Software": mark()})
     return out
 
 

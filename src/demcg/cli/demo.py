@@ -7,10 +7,12 @@ from pathlib import Path
 
 import typer
 
+from .options import writes_outputs
+
 
 def register(app: typer.Typer) -> None:
     """Add the ``demo`` command."""
-    app.command("demo")(demo_cmd)
+    app.command("demo")(writes_outputs(demo_cmd))
 
 
 def demo_cmd(

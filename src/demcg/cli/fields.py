@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from ..errors import ParameterError
+from ..writers.atomic import check_folder, check_target, ensure_folder
+from .options import writes_outputs
 
 if TYPE_CHECKING:
     import numpy as np
@@ -90,6 +92,17 @@ def parse_axes(text: str | None) -> tuple[str, ...]:
     if len(set(axes)) != len(axes) or len(axes) == 3:
         raise ParameterError(f"--average must name one or two distinct axes, got {text!r}")
     return axes
+
+
+def check_averaged_counts(counts: tuple[int, int, int] | None, averaged: tuple[str, ...]) -> None:
+    """Refuse a ``--grid`` that resolves an axis ``--average`` averages out (it would silently become 1 cell)."""
+    if counts is None:
+        return
+    clash = [f"{a} ({counts[AXES.index(a)]} cells)" for a in averaged if counts[AXES.index(a)] != 1]
+    if clash:
+        shape = "x".join("1" if AXES[k] in averaged else str(n) for k, n in enumerate(counts))
+        raise ParameterError(f"--grid resolves {', '.join(clash)} but --average averages "
+                             f"{'it' if len(clash) == 1 else 'them'} out: give --grid {shape}")
 
 
 def parse_axis(text: str) -> int:
@@ -343,6 +356,8 @@ def fields_command(
     avg_axes = parse_axes(average)
     if avg_axes and counts is None:
         raise ParameterError("--average applies to --grid only")
+    check_averaged_counts(counts, avg_axes)
+    check_target(output) if output.suffix.lower() == ".nc" else check_folder(output)
     lo, hi = parse_vector(lower, "--lower"), parse_vector(upper, "--upper")
     if mesh is not None and not mesh.is_file():
         from ..errors import InputError
@@ -372,18 +387,19 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
                    kw: dict[str, Any], resume: bool = False) -> None:
     from ..api import _effective_contacts, coarse_grain
     from ..parallel import fixed_particles_label
-    from ..writers.vtk import write_pvd
+    from ..writers.vtk import remove_replaced, write_collection
 
     if output.suffix.lower() == ".nc":  # one netCDF file: the average over the selected times
         f = coarse_grain(series, target, kern, progress=not quiet, **kw)
         path = f.to_netcdf(output)
-        _echo(f"wrote {path} ({f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
+        _echo(f"wrote {path} ({_plural(f.n_snapshots, 'snapshot')})", quiet)
         return
-    output.mkdir(parents=True, exist_ok=True)
+    ensure_folder(output)
     if time_average:
         f = coarse_grain(series, target, kern, progress=not quiet, **kw)
         path = f.to_vtk(output / "fields_mean")
-        _echo(f"wrote {path} ({f.n_snapshots} snapshots averaged)", quiet)
+        _echo(f"wrote {path} ({_plural(f.n_snapshots, 'snapshot')} averaged)", quiet)
+        _echo_removed(remove_replaced(output, [path], "fields"), quiet)
         return
     paths: list[Path] = []
     tlist: list[float] = []
@@ -404,8 +420,19 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
         paths.append(f.to_vtk(output / f"fields_{_time_label(snap.time)}"))
         tlist.append(snap.time)
         _echo(f"wrote {paths[-1]}", quiet)
-    pvd = write_pvd(paths, tlist, output / "fields.pvd")
-    _echo(f"wrote {pvd} ({len(paths)} times)", quiet)
+    pvd, removed = write_collection(paths, tlist, output / "fields.pvd", "fields")
+    _echo(f"wrote {pvd} ({_plural(len(paths), 'time')})", quiet)
+    _echo_removed(removed, quiet)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _echo_removed(removed: list[Path], quiet: bool) -> None:
+    if removed:
+        _echo(f"removed {_plural(len(removed), 'output')} of an earlier run from {removed[0].parent} "
+              f"({', '.join(p.name for p in removed[:3])}{', ...' if len(removed) > 3 else ''})", quiet)
 
 
 def _check_smoothing(width: float | None, every: float | None, clashes: list[tuple[str, bool]]) -> None:
@@ -454,27 +481,28 @@ def _smooth_all(series: Any, target: Any, kern: Any, kw: dict[str, Any], width: 
 
 def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: bool, kw: dict[str, Any],
                      width: float, every: float | None, out_times: list[float] | None) -> None:
-    from ..writers.vtk import write_pvd
+    from ..writers.vtk import write_collection
 
     if output.suffix.lower() == ".nc":  # one netCDF file with a time dimension
         from ..writers.netcdf import write_series
 
         outs = _smooth_all(series, target, kern, kw, width, every, out_times, quiet)
         path = write_series(outs, output)
-        _echo(f"wrote {path} ({len(outs)} smoothed times, Gaussian width {width:g} s)", quiet)
+        _echo(f"wrote {path} ({_plural(len(outs), 'smoothed time')}, Gaussian width {width:g} s)", quiet)
         return
-    output.mkdir(parents=True, exist_ok=True)
+    ensure_folder(output)
     paths: list[Path] = []
     tlist: list[float] = []
     for f in _smooth(series, target, kern, kw, width, every, out_times, quiet):
         t = f.times[0]
         paths.append(f.to_vtk(output / f"fields_{_time_label(t)}"))
         tlist.append(t)
-        _echo(f"wrote {paths[-1]} ({f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
+        _echo(f"wrote {paths[-1]} ({_plural(f.n_snapshots, 'snapshot')})", quiet)
     if not paths:
         raise _no_smoothed_output(width)
-    pvd = write_pvd(paths, tlist, output / "fields.pvd")
-    _echo(f"wrote {pvd} ({len(paths)} smoothed times, Gaussian width {width:g} s)", quiet)
+    pvd, removed = write_collection(paths, tlist, output / "fields.pvd", "fields")
+    _echo(f"wrote {pvd} ({_plural(len(paths), 'smoothed time')}, Gaussian width {width:g} s)", quiet)
+    _echo_removed(removed, quiet)
 
 
 def profile_command(
@@ -524,6 +552,10 @@ def profile_command(
     if width is not None and not re.fullmatch(r"\s*[0-9.eE+-]*\s*[dD]\s*", width):
         parse_width(width)
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)
+    if plot is not None:
+        check_plot_column(plot_field, names)
+        check_target(plot)
+    check_target(output)
 
     first, series = _peek(readers.read_series(case, times), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
@@ -581,6 +613,15 @@ def profile_command(
 _RATIO_FIELDS = frozenset({"u", "T", "d", "coordination", "fabric"})
 
 
+def check_plot_column(column: str, names: tuple[str, ...]) -> None:
+    """Refuse a ``--plot-field`` that is not a CSV column of the selected fields (before any work)."""
+    from ..fields.vocab import components
+
+    known = [base + (f"_{suffix}" if suffix else "") for base in names for suffix, _ in components(base)]
+    if column not in known:
+        raise ParameterError(f"--plot-field {column!r} is not a column of this profile (columns: {', '.join(known)})")
+
+
 def _plot_column(f: Any, column: str) -> tuple[Any, Any, str]:
     """Column ``column`` of the profile's CSV table: (values, standard errors or None, unit)."""
     import numpy as np
@@ -600,5 +641,5 @@ def _plot_column(f: Any, column: str) -> tuple[Any, Any, str]:
 
 def register(app: typer.Typer) -> None:
     """Add ``fields`` and ``profile`` to the app."""
-    app.command("fields")(fields_command)
-    app.command("profile")(profile_command)
+    app.command("fields")(writes_outputs(fields_command))
+    app.command("profile")(writes_outputs(profile_command))

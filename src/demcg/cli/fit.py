@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from ..errors import InputError, ParameterError
+from .options import writes_outputs
 
 if TYPE_CHECKING:
     import numpy as np
@@ -85,6 +86,7 @@ def _finite_json(d: dict[str, Any]) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------------------- bagnold
 @fit_app.command("bagnold")
+@writes_outputs
 def bagnold_cmd(
     profile: Path = typer.Argument(..., help="Profile CSV (coarse-grained) along the depth direction."),
     h: float | None = typer.Option(None, "--h", help="Flowing height above the base [m] (default: from rho)."),
@@ -150,6 +152,7 @@ def _pressure(prof: Any) -> np.ndarray:
 
 
 @fit_app.command("janssen")
+@writes_outputs
 def janssen_cmd(
     profile: Path = typer.Argument(..., help="Profile CSV along the vertical (y up) with p (and rho)."),
     width: float | None = typer.Option(None, "--width", help="Silo width W [m] (reports mu_w K = W / 2 lambda)."),
@@ -254,6 +257,7 @@ def _mui_points(prof: Any, d: float | None, rho_p: float | None, column: str) ->
 
 
 @fit_app.command("mui")
+@writes_outputs
 def mui_cmd(
     table: Path = typer.Argument(..., help="CSV with columns I, mu (pairs) or a chute profile CSV."),
     d: float | None = typer.Option(None, "--d", help="Particle diameter [m] (profile input)."),

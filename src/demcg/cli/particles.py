@@ -7,13 +7,14 @@ from pathlib import Path
 import typer
 
 from ..errors import ParameterError
+from .options import writes_outputs
 
 AXES = {"x": 0, "y": 1, "z": 2}
 
 
 def register(app: typer.Typer) -> None:
     """Add the ``particle-profile`` command."""
-    app.command("particle-profile")(particle_profile_cmd)
+    app.command("particle-profile")(writes_outputs(particle_profile_cmd))
 
 
 def particle_profile_cmd(

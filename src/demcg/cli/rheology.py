@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from ..errors import ParameterError
+from .options import writes_outputs
 
 if TYPE_CHECKING:
     pass
@@ -139,12 +140,12 @@ def scan_width_command(
     lo, hi = (None, None) if range_ is None else range_
     scan = scan_widths(chain(), w, axis=axis, d=d, names=names, tol=tol, margin=mg, lower=lo, upper=hi,
                        bins=bins, contacts=contacts)
-    output.mkdir(parents=True, exist_ok=True)
-    summary = scan.to_dict()
+    from ..writers.atomic import atomic_open, ensure_folder, mark
+
+    ensure_folder(output)
+    summary = {"written_by": mark(), **scan.to_dict()}
     png = plot_width_scan(scan, output / "widthscan.png")
     summary["plot"] = str(png)
-    from ..writers.atomic import atomic_open
-
     with atomic_open(output / "widthscan.json") as fh:
         fh.write(json.dumps(summary, indent=2) + "\n")
     mid = np.sqrt(scan.widths[:-1] * scan.widths[1:])
@@ -253,6 +254,6 @@ def _plain(series: Any, mesh: Any, kern: Any, sign: str, contacts: str, progress
 
 def register(app: typer.Typer) -> None:
     """Add ``rheology``, ``scan-width`` and ``write-openfoam`` to the app."""
-    app.command("rheology")(rheology_command)
-    app.command("scan-width")(scan_width_command)
-    app.command("write-openfoam")(write_openfoam_command)
+    app.command("rheology")(writes_outputs(rheology_command))
+    app.command("scan-width")(writes_outputs(scan_width_command))
+    app.command("write-openfoam")(writes_outputs(write_openfoam_command))

@@ -32,6 +32,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._version import __version__
 from ..errors import InputError
 from .atomic import atomic_open
 
@@ -87,7 +88,7 @@ def write_table(path: str | Path, cols: list[tuple[str, NDArray[Any], str]], met
                 precision: int = 15) -> Path:
     """Write named columns with ``# key: value`` metadata lines, atomically; returns the path."""
     path = Path(path)
-    lines = [f"# {k}: {_meta_value(v)}" for k, v in meta.items()]
+    lines = [f"# written_by: demcg {__version__}"] + [f"# {k}: {_meta_value(v)}" for k, v in meta.items()]
     lines.append("# units: " + ", ".join(f"{c}={u}" for c, _, u in cols))
     lines.insert(0, f"# header_lines: {len(lines) + 1}")
     n = len(cols[0][1]) if cols else 0

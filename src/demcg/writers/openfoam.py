@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError, ParameterError
-from .atomic import atomic_path
+from .atomic import atomic_path, check_target, mark
 
 if TYPE_CHECKING:
     from ..fields import Fields
@@ -173,8 +173,7 @@ def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind:
         with f:
             header: dict[str, Any] = {"version": 2.0, "format": "ascii", "class": cls,
                                       "location": f'"{path.parent.name}"', "object": path.name}
-            if note:
-                header["note"] = f'"{note}"'
+            header["note"] = f'"{mark()}' + (f"; {note}" if note else "") + '"'
             f["FoamFile"] = header
             m, length, t = dimensions
             f.dimensions = DimensionSet(mass=m, length=length, time=t)
@@ -246,7 +245,12 @@ def write_openfoam(
         raise ParameterError(f"unknown field(s) {', '.join(bad)}")
     if suffix == "" and any(n in ("u", "p") for n in sel):
         raise ParameterError("suffix '' would overwrite the CFD fields U and p; choose a suffix like .cg")
-    note = f"demcg coarse-grained fields ({fields.attrs.get('kernel', '')}, {fields.sign})"
+    note = f"coarse-grained fields ({fields.attrs.get('kernel', '')}, {fields.sign})"
+    targets = [tdir / foam_name(n, suffix) for n in sel]
+    targets += [tdir / foam_name(f"{n}_se", suffix) for n in sel if with_se and n in fields.se]
+    targets += [tdir / foam_name(n, suffix) for n in (extra or {})]
+    for target in targets:  # refuse before anything is written: never a case file demcg did not write
+        check_target(target)
     out: list[Path] = []
     for n in sel:
         a = np.asarray(fields[n], dtype=np.float64)

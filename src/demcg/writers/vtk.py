@@ -33,20 +33,20 @@ from __future__ import annotations
 
 import html
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ParameterError
-from .atomic import atomic_path, atomic_write_text
+from ..errors import OutputError, ParameterError
+from .atomic import atomic_path, atomic_write_text, mark, written_by_demcg
 
 if TYPE_CHECKING:
     from ..fields import Fields
 
-__all__ = ["write_fields", "write_pvd", "vtk_components", "EXTENSIONS"]
+__all__ = ["write_fields", "write_pvd", "write_collection", "remove_replaced", "vtk_components", "EXTENSIONS"]
 
 EXTENSIONS: dict[str, str] = {
     "ImageData": ".vti", "UniformGrid": ".vti", "UnstructuredGrid": ".vtu", "RectilinearGrid": ".vtr",
@@ -155,8 +155,41 @@ def write_fields(fields: Fields, path: str | Path) -> Path:
         data["cell_volume"] = cv if order is None else cv[order]
     _field_data(ds, fields.attrs)
     with atomic_path(target) as tmp:
-        ds.save(str(tmp), binary=True)
+        save_xml(ds, tmp, target)
     return target
+
+
+def save_xml(ds: Any, tmp: Path, target: Path) -> None:
+    """Write ``ds`` as VTK XML (binary, zlib) to ``tmp``; raise :class:`OutputError` when VTK reports failure.
+
+    VTK's XML writers report a failed write (a full disk, say) through their return value and error code and
+    print to VTK's log instead of raising; both are checked here, and the log is kept quiet during the write,
+    so that :func:`~demcg.writers.atomic.atomic_path` never renames a partial file into place.
+    """
+    from vtkmodules import vtkIOXML
+    from vtkmodules.vtkCommonCore import vtkObject
+    from vtkmodules.vtkCommonMisc import vtkErrorCode
+
+    writers = {".vti": vtkIOXML.vtkXMLImageDataWriter, ".vtu": vtkIOXML.vtkXMLUnstructuredGridWriter,
+               ".vtr": vtkIOXML.vtkXMLRectilinearGridWriter, ".vts": vtkIOXML.vtkXMLStructuredGridWriter,
+               ".vtp": vtkIOXML.vtkXMLPolyDataWriter}
+    writer = writers[target.suffix.lower()]()
+    writer.SetFileName(str(tmp))
+    writer.SetInputData(ds)
+    writer.SetDataModeToBinary()
+    writer.SetCompressorTypeToZLib()
+    shown = vtkObject.GetGlobalWarningDisplay()
+    vtkObject.GlobalWarningDisplayOff()
+    try:
+        ok = writer.Write()
+        code = writer.GetErrorCode()
+    finally:
+        vtkObject.SetGlobalWarningDisplay(shown)
+    if ok != 1 or code != 0:
+        why = vtkErrorCode.GetStringFromErrorCode(code) if code else "the VTK writer failed"
+        why = {"OutOfDiskSpaceError": "no space left on device"}.get(why, why[:1].lower() + why[1:])
+        kept = "the existing file is unchanged" if target.exists() else "nothing was written"
+        raise OutputError(target, f"cannot be written: {why} ({kept})")
 
 
 def write_pvd(paths: Sequence[str | Path], times: Sequence[float], out: str | Path) -> Path:
@@ -171,6 +204,41 @@ def write_pvd(paths: Sequence[str | Path], times: Sequence[float], out: str | Pa
         rows.append(f'    <DataSet timestep="{float(t)!r}" group="" part="0" '
                     f'file="{html.escape(Path(rel).as_posix(), quote=True)}"/>')
     text = ('<?xml version="1.0"?>\n'
+            f"<!-- {mark()} -->\n"
             '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
             "  <Collection>\n" + "\n".join(rows) + ("\n" if rows else "") + "  </Collection>\n</VTKFile>\n")
     return atomic_write_text(out, text)
+
+
+def remove_replaced(folder: str | Path, keep: Iterable[str | Path], stem: str) -> list[Path]:
+    """Delete demcg's earlier outputs ``stem*`` (VTK files and ``.pvd``) in ``folder`` that are not in ``keep``.
+
+    A series written into a folder replaces the earlier run's whole set: per-time files of another grid,
+    kernel or time selection would otherwise stay beside the new ones and a ParaView user would mix them.
+    Only files that carry demcg's mark are removed; nothing else in the folder is touched.
+    """
+    kept = {Path(k).resolve() for k in keep}
+    removed = []
+    for p in sorted(Path(folder).glob(f"{stem}*")):
+        if p.suffix.lower() not in (*EXTENSIONS.values(), ".vtk", ".pvd") or not p.is_file():
+            continue
+        if p.resolve() in kept or not written_by_demcg(p):
+            continue
+        try:
+            p.unlink()
+        except OSError as exc:
+            raise OutputError(p, f"an output of an earlier run could not be removed: {exc.strerror}") from exc
+        removed.append(p)
+    return removed
+
+
+def write_collection(paths: Sequence[str | Path], times: Sequence[float], out: str | Path, stem: str,
+                     keep: Sequence[str | Path] = ()) -> tuple[Path, list[Path]]:
+    """:func:`write_pvd`, then :func:`remove_replaced` (the files ``stem*`` of an earlier run in ``out``'s folder
+    that are neither in the collection nor in ``keep``).
+
+    Returns the ``.pvd`` written and the files removed. The new files are all written before this is called,
+    and the ``.pvd`` is replaced before the old files go, so the folder always holds one complete set.
+    """
+    pvd = write_pvd(paths, times, out)
+    return pvd, remove_replaced(Path(out).parent, [*paths, pvd, *keep], stem)
