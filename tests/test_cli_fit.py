@@ -101,7 +101,7 @@ def silo_csv(path, times=(1.6, 1.8, 2.0), noise=0.0, seed=1):
 
 def test_fit_janssen_json_end_to_end(tmp_path, capsys):
     csv = silo_csv(tmp_path / "silo.csv")
-    code, out, err = run(capsys, "fit", "janssen", csv, "--width", 0.075, "--rho-g", "free", "--json")
+    code, out, err = run(capsys, "fit", "janssen", csv, "--silo-width", 0.075, "--rho-g", "free", "--json")
     assert code == 0, err
     res = json.loads(out)
     for key in ("rho_b_g", "y_s", "lambda", "lambda_se", "mu_w_K", "r2_hydrostatic", "r2_janssen",
@@ -117,7 +117,7 @@ def test_fit_janssen_json_end_to_end(tmp_path, capsys):
 
 def test_fit_janssen_measured_density_with_noise(tmp_path, capsys):
     csv = silo_csv(tmp_path / "silo.csv", times=(1.6, 1.7, 1.8, 1.9, 2.0), noise=20.0)
-    code, out, err = run(capsys, "fit", "janssen", csv, "--width", 0.075, "--json", "--no-plot")
+    code, out, err = run(capsys, "fit", "janssen", csv, "--silo-width", 0.075, "--json", "--no-plot")
     assert code == 0, err
     res = json.loads(out)
     assert res["rho_b_g_source"] == "measured"
@@ -226,7 +226,7 @@ def test_real_silo_profile_janssen_matches_the_bottom_load(tmp_path, capsys):
     """
     csv = tmp_path / "silo_cg_profile.csv"
     csv.write_bytes((FIX / csv.name).read_bytes())
-    code, out, err = run(capsys, "fit", "janssen", csv, "--width", 0.075, "--json")
+    code, out, err = run(capsys, "fit", "janssen", csv, "--silo-width", 0.075, "--json")
     assert code == 0, err
     res = json.loads(out)
     assert res["rho_b_g_source"] == "measured"

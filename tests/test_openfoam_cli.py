@@ -13,7 +13,7 @@ runner = CliRunner()
 
 
 def test_info_table() -> None:
-    r = runner.invoke(app, ["info", str(DEMO), "--time", "all"])
+    r = runner.invoke(app, ["info", str(DEMO), "--times", "all"])
     assert r.exit_code == 0, r.output
     out = r.output
     assert "openfoam" in out and "kinematicCloud" in out and "4.25, 4.5, 4.75, 5" in out
@@ -21,7 +21,7 @@ def test_info_table() -> None:
 
 
 def test_info_json_check_forces() -> None:
-    r = runner.invoke(app, ["info", str(SILO), "--time", "all", "--check-forces", "--json"])
+    r = runner.invoke(app, ["info", str(SILO), "--times", "all", "--check-forces", "--json"])
     assert r.exit_code == 0, r.output
     d = json.loads(r.output)
     assert d["format"] == "openfoam" and d["dim"] == 2 and d["periodic"] == [False, False, False]
@@ -32,5 +32,5 @@ def test_info_json_check_forces() -> None:
 
 
 def test_info_errors(capsys: object) -> None:
-    assert main(["info", str(DEMO), "--time", "3.3"]) == 2
+    assert main(["info", str(DEMO), "--times", "3.3"]) == 2
     assert main(["info", str(DEMO / "nope")]) == 2

@@ -286,7 +286,7 @@ def test_cli_rheology_then_fit_mui(tmp_path: Path) -> None:
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        code = main(["fit", "mui", str(csv), "--margin", "0.01", "--phi-min", "0.5", "--json", "--out", str(out)])
+        code = main(["fit", "mui", str(csv), "--margin", "0.01", "--phi-min", "0.5", "--json", "--plot", str(out)])
     assert code == 0
     res = json.loads(buf.getvalue())
     assert res["n"] > 20 and 0.3 < res["mu_s"] < 0.7

@@ -33,7 +33,7 @@ if ! command -v demcg >/dev/null 2>&1; then
     exit 1
 fi
 set -x
-demcg info "$CASE" --time "$TIMES" --check-forces
+demcg info "$CASE" --times "$TIMES" --check-forces
 # time-averaged 3-D fields on a uniform grid (cells of 1 d), VTK for ParaView: rho, phi, u, sigma, p, T, ...
 demcg fields "$CASE" --times "$TIMES" --time-average --grid 10x50x3 --kernel gaussian --width 0.5d \
     -o "$OUT_DIR/fields"

@@ -33,7 +33,7 @@ if ! command -v demcg >/dev/null 2>&1; then
     exit 1
 fi
 set -x
-demcg info "$CASE" --time "$TIMES" --check-forces
+demcg info "$CASE" --times "$TIMES" --check-forces
 # time-averaged fields on the case's own OpenFOAM mesh (8 x 35 cells, cell binning), VTK for ParaView
 demcg fields "$CASE" --times "$TIMES" --time-average --openfoam-mesh --kernel heaviside -o "$OUT_DIR/fields_foam"
 # and on a finer uniform (x, y) grid averaged over the thickness z (the paper's Fig. 4a)
@@ -44,6 +44,6 @@ demcg profile "$CASE" --times "$TIMES" --axis y --bins 70 --kernel gaussian --wi
     -o "$OUT_DIR/profile_y.csv"
 # hydrostatic (upper part) and Janssen fits of p against depth (the paper's Fig. 4b), silo width 0.075 m;
 # also writes out/profile_y_janssen.png
-demcg fit janssen "$OUT_DIR/profile_y.csv" --width 0.075 --json > "$OUT_DIR/janssen.json"
+demcg fit janssen "$OUT_DIR/profile_y.csv" --silo-width 0.075 --json > "$OUT_DIR/janssen.json"
 set +x
 echo "== outputs in $OUT_DIR"

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from .options import writes_outputs
+from .options import json_option, output_option, quiet_option, writes_outputs
 
 
 def register(app: typer.Typer) -> None:
@@ -16,11 +16,11 @@ def register(app: typer.Typer) -> None:
 
 
 def demo_cmd(
-    outdir: Path = typer.Option(Path("demcg-demo"), "-o", "--outdir", help="Output folder (created)."),
+    outdir: Path = output_option(Path("demcg-demo"), "Output folder (created)."),
     case: Path | None = typer.Option(None, "--case", help="Another OpenFOAM chute case (default: bundled)."),
     plots: bool = typer.Option(True, "--plots/--no-plots", help="Write the PNG figures."),
-    as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
-    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bars."),
+    as_json: bool = json_option(),
+    quiet: bool = quiet_option(),
 ) -> None:
     """Read the bundled OpenFOAM chute, coarse-grain it, fit Bagnold's profile, write VTK, CSV and plots."""
     from rich.console import Console

@@ -18,7 +18,19 @@ import typer
 
 from ..errors import ParameterError
 from ..writers.atomic import check_folder, check_target, ensure_folder
-from .options import writes_outputs
+from .options import (
+    bins_option,
+    contacts_option,
+    cutoff_option,
+    kernel_option,
+    mode_option,
+    output_option,
+    quiet_option,
+    sign_option,
+    times_option,
+    width_option,
+    writes_outputs,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -284,7 +296,6 @@ def existing_output(stem: Path, n_cells: int, kernel: Any, contacts: str, sign: 
 
 
 # ---------------------------------------------------------------------------- commands
-_KERNEL_HELP = "Kernel: heaviside (cell binning, or top-hat with --width), gaussian, lucy, linear."
 _SCHED_HELP = ("Run on Dask: threads, processes (local clusters) or tcp://HOST:PORT (a running scheduler); "
                "default serial.")
 _RESUME_HELP = ("Continue an interrupted series: keep the per-time files already in the output folder "
@@ -292,38 +303,34 @@ _RESUME_HELP = ("Continue an interrupted series: keep the per-time files already
 _NO_SE_HELP = ("Time averages without standard errors (no per-snapshot derivation of the fields: faster, "
                "as MercuryCG's -timeaverage).")
 _SMOOTH_HELP = ("Smooth in time with a Gaussian of this standard deviation in s (MercuryCG's -timesmooth): one "
-                "VTK file per output time (or, with -o FILE.nc, one netCDF file with a time dimension), from the "
-                "weighted mean over the snapshots within 3 widths.")
-_SMOOTH_PROFILE_HELP = ("Smooth in time with a Gaussian of this standard deviation in s (MercuryCG's -timesmooth): "
-                        "one profile per output time, with a leading time column.")
+                "output per output time, from the weighted mean over the snapshots within 3 widths (fields: one "
+                "VTK file each, or one netCDF file with a time dimension; profile: one CSV with a time column).")
 _EVERY_HELP = ("With --time-smooth: output every DT s from the first selected time (default: at the selected "
                "snapshot times).")
 _FIXED_HELP = ("Fixed particles (e.g. a MercuryDPM rough base) as a boundary, as MercuryCG: out of the particle "
                "fields, their contacts count as wall contacts (uniform grids only).")
-_WIDTH_HELP = ("Kernel width in metres (Gaussian standard deviation; Lucy/linear/top-hat radius), "
-               "or in mean particle diameters: 1d, 2.5d.")
 
 
 def fields_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
     output: Path = typer.Option(..., "-o", "--output",
                                 help="Output folder (VTK files), or a .nc file: time-averaged fields as netCDF."),
-    kernel: str = typer.Option("gaussian", "--kernel", "-k", help=_KERNEL_HELP),
-    width: str | None = typer.Option(None, "--width", "-w", help=_WIDTH_HELP),
-    cutoff: float = typer.Option(3.0, "--cutoff", help="Gaussian cutoff in standard deviations."),
-    mode: str | None = typer.Option(None, "--mode", help="Kernel mode: point or cell."),
+    kernel: str = kernel_option(),
+    width: str | None = width_option(),
+    cutoff: float = cutoff_option(),
+    mode: str | None = mode_option(),
     grid: str | None = typer.Option(None, "--grid", help="Uniform grid NXxNYxNZ."),
     lower: str | None = typer.Option(None, "--lower", help="Grid lower corner x,y,z in m (default: domain)."),
     upper: str | None = typer.Option(None, "--upper", help="Grid upper corner x,y,z in m (default: domain)."),
     mesh: Path | None = typer.Option(None, "--mesh", help="Evaluate on the cells of this VTK mesh file."),
     of_mesh: bool = typer.Option(False, "--openfoam-mesh", help="Evaluate on the OpenFOAM case's mesh."),
-    times: str = typer.Option("latest", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
+    times: str = times_option("latest"),
     average: str | None = typer.Option(None, "--average", help="Grid axes to average over, e.g. x,z."),
-    sign: str = typer.Option("tension", "--sign", help="Stress sign: tension (Cauchy) or compression."),
-    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
+    sign: str = sign_option(),
+    contacts: str = contacts_option(),
     time_average: bool = typer.Option(False, "--time-average", help="Write one time-averaged file."),
     select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    quiet: bool = quiet_option(),
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     resume: bool = typer.Option(False, "--resume", help=_RESUME_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
@@ -507,23 +514,23 @@ def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: b
 
 def profile_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
-    output: Path = typer.Option(..., "-o", "--output", help="Output CSV file."),
+    output: Path = output_option(..., "Output CSV file."),
     axis: str = typer.Option("y", "--axis", help="Profile axis: x, y or z (the others are averaged)."),
-    bins: int = typer.Option(50, "--bins", "-n", help="Number of bins along the axis."),
+    bins: int = bins_option(50, "Number of bins along the axis."),
     range_: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI along the axis, in m."),
-    kernel: str = typer.Option("gaussian", "--kernel", "-k", help=_KERNEL_HELP),
-    width: str | None = typer.Option(None, "--width", "-w", help=_WIDTH_HELP),
-    cutoff: float = typer.Option(3.0, "--cutoff", help="Gaussian cutoff in standard deviations."),
-    mode: str | None = typer.Option(None, "--mode", help="Kernel mode: point or cell."),
-    times: str = typer.Option("latest", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
-    sign: str = typer.Option("tension", "--sign", help="Stress sign: tension (Cauchy) or compression."),
-    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
+    kernel: str = kernel_option(),
+    width: str | None = width_option(),
+    cutoff: float = cutoff_option(),
+    mode: str | None = mode_option(),
+    times: str = times_option("latest"),
+    sign: str = sign_option(),
+    contacts: str = contacts_option(),
     select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    quiet: bool = quiet_option(),
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
-    time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_PROFILE_HELP),
+    time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
     plot: Path | None = typer.Option(None, "--plot", help="Also draw one column as a PNG: the profile (with its "
                                      "standard-error band), or with --time-smooth a time x position map."),

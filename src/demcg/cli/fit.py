@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from ..errors import InputError, ParameterError
-from .options import writes_outputs
+from .options import json_option, writes_outputs
 
 if TYPE_CHECKING:
     import numpy as np
@@ -84,6 +84,11 @@ def _finite_json(d: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _check_plot_options(plot: Path | None, no_plot: bool) -> None:
+    if plot is not None and no_plot:
+        raise ParameterError("--plot PNG and --no-plot contradict each other: give one")
+
+
 # --------------------------------------------------------------------------------------- bagnold
 @fit_app.command("bagnold")
 @writes_outputs
@@ -96,11 +101,13 @@ def bagnold_cmd(
     fit_h: bool = typer.Option(False, "--fit-h", help="Fit h as a free parameter too."),
     y_min: float | None = typer.Option(None, "--from", help="Fit only heights above the base >= this [m]."),
     y_max: float | None = typer.Option(None, "--to", help="Fit only heights above the base <= this [m]."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write <csv stem>_bagnold.png beside the CSV."),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default beside the CSV)."),
+    as_json: bool = json_option(),
+    plot: Path | None = typer.Option(None, "--plot", help="The plot's PNG (default: <csv stem>_bagnold.png beside "
+                                     "the CSV)."),
+    no_plot: bool = typer.Option(False, "--no-plot", help="Write no plot."),
 ) -> None:
     """Fit u(y) = A (h^1.5 - (h - y)^1.5) + U_min, y measured from the base (paper Fig. 3b)."""
+    _check_plot_options(plot, no_plot)
     from ..analysis.fits import fit_bagnold
 
     _, prof = _load(profile)
@@ -119,10 +126,10 @@ def bagnold_cmd(
             fit_h=fit_h, fit_range=rng, column=column,
         )
         res["raw"] = raw_fit.to_dict()
-    if plot:
+    if not no_plot:
         from ..plots import plot_bagnold
 
-        png = out or profile.with_name(f"{profile.stem}_bagnold.png")
+        png = plot or profile.with_name(f"{profile.stem}_bagnold.png")
         plot_bagnold(
             png, prof.coord, u, fit, u_se=prof.se(column),
             raw_y=None if raw_prof is None else raw_prof.coord,
@@ -155,7 +162,8 @@ def _pressure(prof: Any) -> np.ndarray:
 @writes_outputs
 def janssen_cmd(
     profile: Path = typer.Argument(..., help="Profile CSV along the vertical (y up) with p (and rho)."),
-    width: float | None = typer.Option(None, "--width", help="Silo width W [m] (reports mu_w K = W / 2 lambda)."),
+    width: float | None = typer.Option(None, "--silo-width", help="Silo width W [m] (reports mu_w K = W / 2 "
+                                       "lambda)."),
     g: float = typer.Option(9.81, "--g", help="Gravity [m/s^2]."),
     rho_b_g: str = typer.Option(
         "auto", "--rho-g", help="rho_b g: auto | measured | hydrostatic | free | a number [Pa/m]."
@@ -166,11 +174,13 @@ def janssen_cmd(
     y_min: float | None = typer.Option(None, "--y-min", help="Ignore bins below this height [m]."),
     part_tol: float = typer.Option(0.05, "--part-tol", help="Relative gap that defines depth_part."),
     units: str | None = typer.Option(None, "--units", help="Pressure units on the plot (default: the CSV's units line, else Pa)."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write <csv stem>_janssen.png beside the CSV."),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default beside the CSV)."),
+    as_json: bool = json_option(),
+    plot: Path | None = typer.Option(None, "--plot", help="The plot's PNG (default: <csv stem>_janssen.png beside "
+                                     "the CSV)."),
+    no_plot: bool = typer.Option(False, "--no-plot", help="Write no plot."),
 ) -> None:
     """Fit the hydrostatic law (upper part) and Janssen's law (whole depth) to p(y) (paper Fig. 4b)."""
+    _check_plot_options(plot, no_plot)
     from ..analysis.fits import fit_janssen
 
     full, prof = _load(profile)
@@ -195,14 +205,14 @@ def janssen_cmd(
         "depth_part_janssen": d["depth_part_janssen"], "depth_part_janssen_se": d["depth_part_janssen_se"], "r2": d["r2"], "rms": d["rms"], "n": d["n"],
         "y_range": d["y_range"], "hydrostatic": hyd,
     }
-    if plot:
+    if not no_plot:
         from ..plots import plot_pressure
 
         scatter = []
         if full.time_column is not None and len(full.times()) > 1:
             scatter = [(pt.coord, _pressure(pt)) for _, pt in full.per_time()]
         units = units or prof.units().get("p") or "Pa"
-        png = out or profile.with_name(f"{profile.stem}_janssen.png")
+        png = plot or profile.with_name(f"{profile.stem}_janssen.png")
         plot_pressure(png, prof.coord, p, fit, p_se=prof.se("p"), scatter=scatter, units=units)
         res["plot"] = str(png)
     res = _finite_json(res)
@@ -267,11 +277,13 @@ def mui_cmd(
     margin: float | None = typer.Option(
         None, "--margin", help="Drop points closer than this to the bed bottom or surface [m]."
     ),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write <csv stem>_mui.png beside the CSV."),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default beside the CSV)."),
+    as_json: bool = json_option(),
+    plot: Path | None = typer.Option(None, "--plot", help="The plot's PNG (default: <csv stem>_mui.png beside "
+                                     "the CSV)."),
+    no_plot: bool = typer.Option(False, "--no-plot", help="Write no plot."),
 ) -> None:
     """Fit mu(I) = mu_s + (mu_2 - mu_s) / (I0/I + 1) (and phi(I) if phi is given)."""
+    _check_plot_options(plot, no_plot)
     import numpy as np
 
     from ..analysis.fits import fit_mui, fit_phi_i
@@ -296,12 +308,12 @@ def mui_cmd(
     if "phi" in pts:
         phi_fit = fit_phi_i(pts["I"], pts["phi"], **{k: v for k, v in excl.items() if k != "phi"})
         res["phi"] = phi_fit.to_dict()
-    if plot:
+    if not no_plot:
         from ..analysis.fits import point_mask
         from ..plots import plot_mui
 
         keep = point_mask(pts["I"].size, **excl)
-        png = out or table.with_name(f"{table.stem}_mui.png")
+        png = plot or table.with_name(f"{table.stem}_mui.png")
         plot_mui(png, pts["I"][keep], pts["mu"][keep], fit,
                  phi=None if phi_fit is None else pts["phi"][keep], phi_fit=phi_fit)
         res["plot"] = str(png)

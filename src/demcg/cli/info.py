@@ -10,6 +10,7 @@ from typing import Any
 import typer
 
 from ..errors import ParameterError
+from .options import json_option, times_option
 
 
 def _fmt_times(times: list[float]) -> str:
@@ -111,15 +112,15 @@ def _print(info: dict[str, Any]) -> None:
 
 def info(
     path: Path = typer.Argument(..., help="Case directory or output file."),
-    time: str = typer.Option("latest", "--time", "-t", help="Times to summarise: all, latest, T, T1,T2 or T1:T2."),
+    times: str = times_option("latest"),
     cloud: str | None = typer.Option(None, "--cloud", help="OpenFOAM cloud name (default kinematicCloud)."),
     check_forces: bool = typer.Option(False, "--check-forces",
                                       help="OpenFOAM: compare the recovered contact forces with the stored f."),
     nsub: int | None = typer.Option(None, "--nsub", help="OpenFOAM: collision sub-cycles (default: from the log)."),
-    as_json: bool = typer.Option(False, "--json", help="Print machine-readable JSON."),
+    as_json: bool = json_option(),
 ) -> None:
     """Show what a DEM output holds: format, times, counts, diameters, domain, periodicity, 2-D/3-D."""
-    data = gather(path, time, cloud, check_forces, nsub)
+    data = gather(path, times, cloud, check_forces, nsub)
     if as_json:
         typer.echo(json.dumps(data, indent=2))
     else:

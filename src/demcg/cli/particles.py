@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from ..errors import ParameterError
-from .options import writes_outputs
+from .options import bins_option, output_option, quiet_option, times_option, writes_outputs
 
 AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -20,10 +20,11 @@ def register(app: typer.Typer) -> None:
 def particle_profile_cmd(
     case: Path = typer.Argument(..., help="Case directory or dump file."),
     axis: str = typer.Option("y", "--axis", help="Slab normal: x, y or z."),
-    bins: int = typer.Option(100, "--bins", help="Number of slabs."),
+    bins: int = bins_option(100, "Number of slabs."),
     lo_hi: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI of the slabs [m] (default: domain)."),
-    times: str = typer.Option("all", "--times", "-t", help="all, latest, T1,T2,... or T1:T2."),
-    out: Path = typer.Option(Path("particles_profile.csv"), "-o", "--output", help="CSV to write."),
+    times: str = times_option("all"),
+    out: Path = output_option(Path("particles_profile.csv"), "CSV to write."),
+    quiet: bool = quiet_option(),
 ) -> None:
     """Particle velocities averaged in slabs along AXIS, pooled over the times (the paper's DEM curve)."""
     from .. import readers
@@ -44,4 +45,5 @@ def particle_profile_cmd(
                              ("u_z", v[:, 2], "m/s"), ("n", n, "1")],
                        {"source": str(case), "axis": axis, "times": ",".join(f"{t:g}" for t in sel),
                         "what": "particle velocities averaged in slabs (no kernel), pooled over the times"})
-    typer.echo(f"wrote {path} ({bins} slabs, {len(sel)} times)")
+    if not quiet:
+        typer.echo(f"wrote {path} ({bins} slab{'' if bins == 1 else 's'}, {len(sel)} time{'' if len(sel) == 1 else 's'})")

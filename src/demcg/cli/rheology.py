@@ -15,14 +15,25 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from ..errors import ParameterError
-from .options import writes_outputs
+from .options import (
+    bins_option,
+    contacts_option,
+    cutoff_option,
+    json_option,
+    kernel_option,
+    mode_option,
+    output_option,
+    quiet_option,
+    sign_option,
+    times_option,
+    width_option,
+    writes_outputs,
+)
 
 if TYPE_CHECKING:
     pass
 
 AXES = ("x", "y", "z")
-_WIDTH_HELP = ("Gaussian standard deviation (or Lucy/linear radius) in metres, or in mean particle "
-               "diameters: 1d, 0.5d.")
 
 
 def _echo(msg: str, quiet: bool) -> None:
@@ -32,23 +43,22 @@ def _echo(msg: str, quiet: bool) -> None:
 
 def rheology_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
-    output: Path = typer.Option(..., "-o", "--output", help="Output profile CSV."),
+    output: Path = output_option(..., "Output profile CSV."),
     axis: str = typer.Option("y", "--axis", help="Profile axis (the other two are averaged)."),
-    bins: int | None = typer.Option(None, "--bins", "-n", help="Bins along the axis (default: spacing w/4)."),
+    bins: int | None = bins_option(None, "Bins along the axis (default: spacing w/4)."),
     range_: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI along the axis [m]."),
-    kernel: str = typer.Option("gaussian", "--kernel", "-k", help="gaussian, lucy, linear (analytic gradient) "
-                               "or heaviside (finite differences)."),
-    width: str = typer.Option("1d", "--width", "-w", help=_WIDTH_HELP),
-    cutoff: float = typer.Option(5.0, "--cutoff", help="Gaussian cutoff in standard deviations (5: the "
-                                 "analytic gradient misses < 1e-4 of the cutoff shell; 3 gives a 2.7 % low bias)."),
-    times: str = typer.Option("all", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
+    kernel: str = kernel_option(),
+    width: str = width_option("1d"),
+    cutoff: float = cutoff_option(5.0),
+    mode: str | None = mode_option(),
+    times: str = times_option("all"),
     shear: str = typer.Option("xy", "--shear", help="Shear component for mu_<ab> = |sigma_ab|/p (chute: xy)."),
     mu_from: str = typer.Option("tau", "--mu", help="What the mu column holds: tau (tau/p) or the --shear "
                                 "component (|sigma_ab|/p)."),
     d: float | None = typer.Option(None, "--d", help="Particle diameter for I [m] (default: local d_mean)."),
     rho_p: float | None = typer.Option(None, "--rho-p", help="Particle density for I (default: rho/phi)."),
-    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    contacts: str = contacts_option(),
+    quiet: bool = quiet_option(),
 ) -> None:
     """Time-averaged depth profile with shear rate, inertial number and friction, as CSV for ``demcg fit mui``.
 
@@ -70,7 +80,7 @@ def rheology_command(
     if first is None:
         raise ParameterError(f"{case}: no snapshots for --times {times}")
     w = parse_width(width, first)
-    kern = make_kernel(kernel, w, cutoff, None)
+    kern = make_kernel(kernel, w, cutoff, mode)
     lo, hi = first.lower.copy(), first.upper.copy()
     if range_ is not None:
         if not (math.isfinite(range_[0]) and math.isfinite(range_[1]) and range_[1] > range_[0]):
@@ -93,19 +103,19 @@ def rheology_command(
 
 def scan_width_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
-    output: Path = typer.Option(Path("widthscan"), "-o", "--output", help="Output folder."),
+    output: Path = output_option(Path("widthscan"), "Output folder."),
     axis: str = typer.Option("y", "--axis", help="Profile axis (the other two are averaged)."),
-    times: str = typer.Option("all", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
+    times: str = times_option("all"),
     widths: str | None = typer.Option(None, "--widths", help="LO:HI[:N] (geometric; default 0.25d:4d, sqrt2 steps) "
                                       "or a comma list; metres or multiples of d."),
     fields: str = typer.Option("rho,u_x,p", "--fields", help="Profile fields compared (u_x: a component)."),
     tol: float = typer.Option(0.02, "--tol", help="Relative change per width step that counts as flat."),
     margin: str | None = typer.Option(None, "--margin", help="Bulk = this far inside the bed (m or d; default 2d)."),
     range_: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI along the axis [m]."),
-    bins: int | None = typer.Option(None, "--bins", help="Bins (default: spacing = smallest width / 2)."),
-    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
-    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the result."),
+    bins: int | None = bins_option(None, "Bins (default: spacing = smallest width / 2)."),
+    contacts: str = contacts_option(),
+    as_json: bool = json_option(),
+    quiet: bool = quiet_option(),
 ) -> None:
     """Gaussian profiles for widths d/4..4d; the plateau where they stop depending on w, and a suggested width.
 
@@ -181,11 +191,11 @@ def scan_width_command(
 
 def write_openfoam_command(
     case: Path = typer.Argument(..., help="OpenFOAM case directory (its own mesh is used)."),
-    times: str = typer.Option("latest", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
-    kernel: str = typer.Option("gaussian", "--kernel", "-k", help="heaviside (cell binning), gaussian, lucy, linear."),
-    width: str | None = typer.Option("1d", "--width", "-w", help=_WIDTH_HELP + " Ignored for heaviside binning."),
-    cutoff: float = typer.Option(3.0, "--cutoff", help="Gaussian cutoff in standard deviations (use 5 with "
-                                 "--rheology: with 3 the analytic gradient is ~8 % low in 3-D)."),
+    times: str = times_option("latest"),
+    kernel: str = kernel_option(),
+    width: str | None = width_option("1d"),
+    cutoff: float = cutoff_option(),
+    mode: str | None = mode_option(),
     fields: str = typer.Option("rho,phi,u,p,sigma", "--fields", help="demcg fields to write."),
     rheology: bool = typer.Option(False, "--rheology", help="Also write gamma_dot, I, mu (smooth kernels)."),
     suffix: str = typer.Option(".cg", "--suffix", help="Appended to the OpenFOAM names (U.cg, rho.cg, ...)."),
@@ -194,9 +204,9 @@ def write_openfoam_command(
     with_se: bool = typer.Option(False, "--se", help="With --time-average, also write <name>_se standard errors."),
     boundary: str = typer.Option("calculated", "--boundary", help="Ordinary patches: calculated or zeroGradient."),
     full_tensor: bool = typer.Option(False, "--full-tensor", help="Stress as volTensorField (9 comps)."),
-    sign: str = typer.Option("tension", "--sign", help="Stress sign: tension (Cauchy) or compression."),
-    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    sign: str = sign_option(),
+    contacts: str = contacts_option(),
+    quiet: bool = quiet_option(),
 ) -> None:
     """Coarse-grain on the case's own mesh and write vol*Fields (rho.cg, U.cg, p.cg, sigma.cg, ...) into
     its time directories (one per snapshot, or one time average)."""
@@ -215,7 +225,7 @@ def write_openfoam_command(
     if first is None:
         raise ParameterError(f"{case}: no snapshots for --times {times}")
     binning = kernel.strip().lower() in ("heaviside", "cells", "bin")
-    kern = make_kernel(kernel, None if binning else parse_width(width, first), cutoff, None)
+    kern = make_kernel(kernel, None if binning else parse_width(width, first), cutoff, mode)
 
     def chain() -> Any:
         yield first
