@@ -93,6 +93,7 @@ nav:
       - Choosing the kernel width: howto/width.md
       - Fitting rheology laws: howto/fits.md
       - Writing OpenFOAM output for demcg: howto/openfoam-output.md
+      - What demcg writes: howto/outputs.md
       - Large data with Dask: howto/dask.md
   - Reference:
       - Command line: reference/cli.md

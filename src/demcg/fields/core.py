@@ -18,7 +18,17 @@ from numpy.typing import NDArray
 from .._version import __version__
 from ..errors import ParameterError
 from .derive import derive
-from .vocab import AXES, DESCRIPTION, FIELD_NAMES, STRESSES, UNITS, check_names, check_sign, sign_label
+from .vocab import (
+    AXES,
+    DESCRIPTION,
+    FIELD_NAMES,
+    STRESSES,
+    check_names,
+    check_sign,
+    sign_label,
+    unit_label,
+    units_of,
+)
 
 if TYPE_CHECKING:
     import xarray
@@ -180,10 +190,25 @@ class Fields:
         attrs["times"] = list(self.times)
         attrs["mesh"] = type(self.mesh).__name__
         attrs["demcg_version"] = __version__
+        attrs["unit_system"] = self.unit_system
         for k, v in self.metadata.items():
             if v is not None and k not in attrs:
                 attrs[k] = v
         return attrs
+
+    @property
+    def unit_system(self) -> str:
+        """The unit system of the run (``"si"`` unless the reader recorded another, e.g. LAMMPS ``lj``)."""
+        return str(self.metadata.get("unit_system") or "si")
+
+    def unit(self, name: str) -> str:
+        """The unit of output ``name`` (or ``name_se``) in the run's unit system, e.g. ``"Pa"``."""
+        return units_of(name[:-3] if name.endswith("_se") else name, self.unit_system)
+
+    @property
+    def length_unit(self) -> str:
+        """The unit of the coordinates (``"m"`` for SI runs)."""
+        return unit_label((0, 1, 0), self.unit_system)
 
     def output_names(self, with_se: bool = True) -> list[str]:
         """The variables written out, then their ``_se`` companions for time averages."""
@@ -217,18 +242,18 @@ class Fields:
             base = name[:-3] if name.endswith("_se") else name
             a = self[name]
             trailing: tuple[str, ...] = ("i",) if a.ndim == 2 else ("i", "j") if a.ndim == 3 else ()
-            attrs = {"units": UNITS[base], "long_name": DESCRIPTION[base] + (" (standard error)"
+            attrs = {"units": self.unit(base), "long_name": DESCRIPTION[base] + (" (standard error)"
                                                                              if name != base else "")}
             if base in STRESSES:
                 attrs["sign"] = sign_label(self.sign)
             data_vars[name] = (dims + trailing, a.reshape(shape + a.shape[1:]), attrs)
         data_vars["cell_volume"] = (dims, np.asarray(self.mesh.cell_volume()).reshape(shape),
-                                    {"units": "m^3", "long_name": "cell volume"})
+                                    {"units": unit_label((0, 3, 0), self.unit_system), "long_name": "cell volume"})
         coords: dict[str, Any] = dict(self.mesh.coords())
         coords["i"] = list(AXES)
         coords["j"] = list(AXES)
         ds_attrs: dict[str, Any] = {k: (int(v) if isinstance(v, bool) else v) for k, v in self.attrs.items()}
-        ds_attrs["units"] = "; ".join(f"{n}: {UNITS[n]}" for n in self.variables)
+        ds_attrs["units"] = "; ".join(f"{n}: {self.unit(n)}" for n in self.variables)
         ds = xr.Dataset(data_vars=data_vars, coords=coords, attrs=ds_attrs)
         return ds
 

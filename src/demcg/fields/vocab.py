@@ -62,8 +62,9 @@ from typing import Any
 from ..errors import ParameterError
 
 __all__ = [
-    "FIELD_KIND", "FIELD_NAMES", "UNITS", "DESCRIPTION", "SIGNS", "STRESSES", "AXES", "VTK_SYM_ORDER",
-    "CSV_SYM_ORDER", "check_sign", "sign_label", "check_names", "in_plane_axes", "components",
+    "FIELD_KIND", "FIELD_NAMES", "UNITS", "DIMENSIONS", "UNIT_SYSTEMS", "DESCRIPTION", "SIGNS", "STRESSES", "AXES",
+    "VTK_SYM_ORDER", "CSV_SYM_ORDER", "check_sign", "sign_label", "check_names", "in_plane_axes", "components",
+    "unit_label", "units_of",
 ]
 
 #: kind of each derived field: "scalar", "vector", "sym" (symmetric tensor, 6 components) or "tensor" (9)
@@ -95,6 +96,49 @@ DESCRIPTION: dict[str, str] = {
     "tau": "shear stress sqrt(s:s/2)", "T": "granular temperature", "coordination": "coordination number",
     "fabric": "fabric tensor (per particle)",
 }
+
+#: dimension exponents (mass, length, time) of each derived field
+DIMENSIONS: dict[str, tuple[int, int, int]] = {
+    "rho": (1, -3, 0), "phi": (0, 0, 0), "n": (0, -3, 0), "d_mean": (0, 1, 0), "momentum": (1, -2, -1),
+    "u": (0, 1, -1), "occupied": (0, 0, 0), "sigma_k": (1, -1, -2), "sigma_c": (1, -1, -2),
+    "sigma_w": (1, -1, -2), "sigma": (1, -1, -2), "wall_force": (1, -2, -2), "p": (1, -1, -2),
+    "p_k": (1, -1, -2), "p_c": (1, -1, -2), "p_w": (1, -1, -2), "tau": (1, -1, -2), "T": (0, 2, -2),
+    "coordination": (0, 0, 0), "fabric": (0, 0, 0),
+}
+
+#: unit systems of the runs demcg reads (``Snapshot.metadata["unit_system"]``) and their base units of mass,
+#: length and time where these make a consistent mechanical system (None: the run's own, unnamed units)
+UNIT_SYSTEMS: dict[str, tuple[str, str, str] | None] = {
+    "si": ("kg", "m", "s"), "cgs": ("g", "cm", "s"), "micro": ("pg", "um", "us"), "nano": ("ag", "nm", "ns"),
+    "lj": None, "real": None, "metal": None, "electron": None, "dimensionless": None,
+}
+
+
+def unit_label(dimensions: tuple[int, int, int], system: str = "si") -> str:
+    """The unit of a quantity of ``dimensions`` (mass, length, time exponents) in ``system``.
+
+    SI gives the names demcg uses everywhere (``kg/m^3``, ``Pa``, ``m/s``); cgs, micro and nano their base
+    units with exponents (``g cm^-3``); systems without named mechanical units (LAMMPS lj, real, metal;
+    MercuryDPM runs written without units) the dimensions in the run's own units (``M L^-3 (lj units)``).
+    """
+    if system not in UNIT_SYSTEMS:
+        raise ParameterError(f"unknown unit system {system!r}; known: {', '.join(UNIT_SYSTEMS)}")
+    if system == "si":
+        for name, dims in DIMENSIONS.items():
+            if dims == tuple(dimensions):
+                return UNITS[name]
+    base = UNIT_SYSTEMS[system] or ("M", "L", "T")
+    parts = [b if e == 1 else f"{b}^{e}" for b, e in zip(base, dimensions, strict=True) if e]
+    if not parts:
+        return "1"
+    text = " ".join(parts)
+    return text if UNIT_SYSTEMS[system] else f"{text} ({system} units)"
+
+
+def units_of(name: str, system: str = "si") -> str:
+    """The unit of derived field ``name`` in ``system`` (:func:`unit_label` of its :data:`DIMENSIONS`)."""
+    return UNITS[name] if system == "si" else unit_label(DIMENSIONS[name], system)
+
 
 #: accepted ``sign`` values and the label written into metadata
 SIGNS: dict[str, str] = {

@@ -49,13 +49,13 @@ def _coord_columns(fields: Fields) -> list[tuple[str, NDArray[Any], str]]:
     dims = tuple(fields.mesh.dims)
     if len(dims) == 1 and dims[0] in _XYZ:
         ax = _XYZ.index(dims[0])
-        return [(dims[0], centers[:, ax], "m")]
-    return [(c, centers[:, k], "m") for k, c in enumerate(_XYZ)]
+        return [(dims[0], centers[:, ax], fields.length_unit)]
+    return [(c, centers[:, k], fields.length_unit) for k, c in enumerate(_XYZ)]
 
 
 def columns(fields: Fields) -> list[tuple[str, NDArray[Any], str]]:
     """The table written by :func:`write_fields`: ``[(column, values (C,), unit), ...]``."""
-    from ..fields.vocab import UNITS, components
+    from ..fields.vocab import components
 
     cols = _coord_columns(fields)
     names = list(fields.variables) + [f"{n}_se" for n in fields.variables if n in fields.se]
@@ -65,7 +65,7 @@ def columns(fields: Fields) -> list[tuple[str, NDArray[Any], str]]:
         for suffix, idx in components(base):
             col = base + (f"_{suffix}" if suffix else "") + ("_se" if name != base else "")
             v = a if idx == () else a[(slice(None), *np.atleast_1d(idx))]
-            cols.append((col, np.asarray(v, dtype=np.float64), UNITS[base]))
+            cols.append((col, np.asarray(v, dtype=np.float64), fields.unit(base)))
     return cols
 
 

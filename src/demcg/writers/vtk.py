@@ -15,7 +15,9 @@ points), with the same names as everywhere else (``rho``, ``u``, ``sigma_c``, ``
 
 Field data (dataset metadata) holds the metadata of :attr:`demcg.fields.Fields.attrs` as strings or
 numbers: ``sign`` ("tension-positive (Cauchy)" / "compression-positive (MercuryCG)"), ``kernel``, ``width``,
-``times``, ``n_snapshots``, ``demcg_version``, ...
+``times``, ``n_snapshots``, ``demcg_version``, ``unit_system``, ..., and one ``units_<array>`` string per
+array (``units_rho = "kg/m^3"``, ``units_p = "Pa"``, ``units_cell_volume = "m^3"``; for runs in other unit
+systems the run's own units, e.g. ``"M L^-3 (lj units)"``).
 
 File type: ``.vti`` for :class:`pyvista.ImageData` (uniform grids), ``.vtu`` for unstructured grids
 (``.vtr``, ``.vts``, ``.vtp`` for the other dataset types). A path without a VTK suffix gets the right
@@ -118,7 +120,7 @@ def _target(path: Path, ds: Any) -> tuple[Path, Any]:
 
 def write_fields(fields: Fields, path: str | Path) -> Path:
     """Write ``fields`` on its mesh's pyvista dataset to ``path`` (atomically); returns the path written."""
-    from ..fields.vocab import FIELD_KIND
+    from ..fields.vocab import FIELD_KIND, unit_label
 
     mesh = fields.mesh
     ds = mesh.to_pyvista().copy(deep=True)
@@ -154,6 +156,9 @@ def write_fields(fields: Fields, path: str | Path) -> Path:
         cv = np.asarray(mesh.cell_volume(), dtype=np.float64)
         data["cell_volume"] = cv if order is None else cv[order]
     _field_data(ds, fields.attrs)
+    for name in [*fields.output_names(), *([] if use_points else ["cell_volume"])]:  # a units entry per array
+        unit = unit_label((0, 3, 0), fields.unit_system) if name == "cell_volume" else fields.unit(name)
+        ds.field_data[f"units_{name}"] = np.array([unit])
     with atomic_path(target) as tmp:
         save_xml(ds, tmp, target)
     return target
