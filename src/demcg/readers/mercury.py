@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError, ParameterError
 from ..snapshot import Contacts, Particles, Snapshot, Walls
-from .lammps import head_lines, open_text, parse_rows
+from .text import head_lines, open_text, parse_rows
 
 FloatArray = NDArray[np.float64]
 

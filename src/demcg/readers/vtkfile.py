@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError, ParameterError
 from ..snapshot import Particles, Snapshot
-from .lammps import Script, parse_script, script_candidates
+from .script import Script, parse_script, script_candidates
 
 FloatArray = NDArray[np.float64]
 

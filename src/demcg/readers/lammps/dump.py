@@ -1,0 +1,226 @@
+"""LAMMPS/LIGGGHTS text dumps: the snapshot blocks of a file (``ITEM: TIMESTEP`` ... ``ITEM: ATOMS``/``ENTRIES``).
+
+:func:`read_blocks` walks a file block by block, checking every header line and the row count, and parses
+the rows of the wanted blocks only; :func:`is_dump` tells a particle dump from a ``dump local`` one by
+its first lines.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...errors import InputError
+from ..text import SafeText, head_lines, open_text, parse_rows
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["DumpBlock", "is_dump", "read_blocks"]
+
+
+@dataclass
+class DumpBlock:
+    """One snapshot of a dump file.
+
+    ``kind`` is ``"ATOMS"`` or ``"ENTRIES"``; ``data`` is (n, ncol); ``lo``/``hi`` the box [m];
+    ``flags`` the boundary flags per axis (``"pp"``, ``"ff"``, ...); ``line`` the 1-based line of the
+    first data row in ``path``.
+    """
+
+    path: Path
+    timestep: int
+    kind: str
+    columns: list[str]
+    data: FloatArray | None
+    lo: FloatArray
+    hi: FloatArray
+    flags: tuple[str, str, str]
+    line: int
+    time: float | None = None
+
+    @property
+    def n(self) -> int:
+        return 0 if self.data is None else int(self.data.shape[0])
+
+    def col(self, name: str) -> FloatArray:
+        assert self.data is not None
+        return self.data[:, self.columns.index(name)]
+
+    @property
+    def periodic(self) -> tuple[bool, bool, bool]:
+        return (self.flags[0] == "pp", self.flags[1] == "pp", self.flags[2] == "pp")
+
+
+def is_dump(path: Path) -> str | None:
+    """``"ATOMS"`` / ``"ENTRIES"`` if ``path`` is a LAMMPS text dump (``"BROKEN"``: a damaged header), else ``None``."""
+    if not path.is_file():
+        return None
+    head = head_lines(path, 14)
+    if not head or not head[0].startswith("ITEM:"):
+        return None
+    for line in head:
+        if line.startswith("ITEM: ATOMS"):
+            return "ATOMS"
+        if line.startswith("ITEM: ENTRIES"):
+            return "ENTRIES"
+    return "BROKEN" if head[0].startswith("ITEM: TIMESTEP") else None
+
+
+class _Lines:
+    """The lines of an open dump, counting them (``lineno``: the 1-based number of the last one read)."""
+
+    __slots__ = ("fh", "path", "lineno")
+
+    def __init__(self, fh: SafeText, path: Path) -> None:
+        self.fh = fh
+        self.path = path
+        self.lineno = 0
+
+    def next(self) -> str | None:
+        """The next line, ``None`` at the end of the file."""
+        s = self.fh.readline()
+        if not s:
+            return None
+        self.lineno += 1
+        return s
+
+    def need(self, what: str) -> str:
+        """The next line, which the header needs (``what``): the end of the file is an error."""
+        s = self.next()
+        if s is None:
+            raise InputError(self.path, f"file ends inside a snapshot header (expected {what})", self.lineno + 1)
+        return s
+
+
+@dataclass
+class _Header:
+    """The items of one snapshot header, as read so far."""
+
+    timestep: int | None = None
+    time: float | None = None
+    natoms: int | None = None
+    lo: FloatArray = field(default_factory=lambda: np.zeros(3))
+    hi: FloatArray = field(default_factory=lambda: np.zeros(3))
+    flags: tuple[str, str, str] = ("pp", "pp", "pp")
+    kind: str = ""
+    columns: list[str] = field(default_factory=list)
+
+
+def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) -> Iterator[DumpBlock]:
+    """Iterate over the snapshots of a dump file.
+
+    Blocks whose time step is not in ``want`` (or all, with ``parse=False``) are skipped without
+    parsing their rows (``data is None``). Raises :class:`InputError` on malformed headers, truncated
+    blocks and non-numeric entries, naming the file and line.
+    """
+    with open_text(path) as fh:
+        src = _Lines(fh, path)
+        line = src.next()
+        prev: tuple[int, str] | None = None  # (count, 'NUMBER OF ...') of the block just read
+        while line is not None:
+            if not line.strip():
+                line = src.next()
+                continue
+            if not line.startswith("ITEM:"):
+                if prev is not None:
+                    raise InputError(path, f"more rows than the {prev[1]} ({prev[0]}) of the snapshot before "
+                                           "announce (or a missing 'ITEM: TIMESTEP' line)", src.lineno)
+                raise InputError(path, f"expected 'ITEM: TIMESTEP', found {line.strip()[:40]!r}", src.lineno)
+            h = _read_header(src, line)
+            assert h.timestep is not None and h.natoms is not None
+            first = src.lineno + 1
+            rows = _read_rows(src, h.natoms, h.timestep)
+            data = None
+            if parse and (want is None or h.timestep in want):
+                data = parse_rows(rows, len(h.columns), path, first, what="row")
+            yield DumpBlock(path, h.timestep, h.kind, h.columns, data, h.lo, h.hi, h.flags, first, h.time)
+            prev = (h.natoms, "NUMBER OF " + ("ATOMS" if h.kind == "ATOMS" else "ENTRIES"))
+            line = src.next()
+
+
+def _read_header(src: _Lines, line: str) -> _Header:
+    """The header that starts at ``line`` (an ``ITEM:`` line), up to and including its ATOMS/ENTRIES line."""
+    h = _Header()
+    while not _header_item(src, line.strip()[5:].strip(), h):
+        line = src.need("'ITEM: ATOMS' or 'ITEM: ENTRIES'")
+        if not line.startswith("ITEM:"):
+            raise InputError(src.path, f"expected an ITEM line (TIMESTEP, NUMBER OF ATOMS, BOX BOUNDS or "
+                                       f"ATOMS), found {line.strip()[:40]!r}", src.lineno)
+    if h.timestep is None or h.natoms is None:
+        what = "ITEM: TIMESTEP" if h.timestep is None else "ITEM: NUMBER OF ATOMS/ENTRIES"
+        raise InputError(src.path, f"snapshot header lacks the {what} line", src.lineno)
+    return h
+
+
+def _header_item(src: _Lines, item: str, h: _Header) -> bool:
+    """Read one header item (the text after ``ITEM:``) and its value lines into ``h``; True for the last one."""
+    path = src.path
+    if item.startswith("TIMESTEP"):
+        s = src.need("the time step")
+        try:
+            h.timestep = int(s.split()[0]) if s.split()[0].isdigit() else int(float(s.split()[0]))
+        except (ValueError, IndexError, OverflowError):
+            raise InputError(path, f"bad time step {s.strip()!r}", src.lineno) from None
+    elif item.startswith("TIME"):
+        s = src.need("the time")
+        try:
+            h.time = float(s.split()[0])
+            if not math.isfinite(h.time):
+                raise ValueError
+        except (ValueError, IndexError):
+            raise InputError(path, f"bad time {s.strip()!r}", src.lineno) from None
+    elif item.startswith("UNITS"):
+        src.need("the units")
+    elif item.startswith("NUMBER OF"):
+        s = src.need("the number of atoms")
+        try:
+            h.natoms = int(s.split()[0])
+            if h.natoms < 0:
+                raise ValueError
+        except (ValueError, IndexError):
+            raise InputError(path, f"bad number of atoms/entries {s.strip()!r}", src.lineno) from None
+    elif item.startswith("BOX BOUNDS"):
+        _box_bounds(src, item.split()[2:], h)
+    elif item.startswith("ATOMS") or item.startswith("ENTRIES"):
+        h.kind = item.split()[0]
+        h.columns = item.split()[1:]
+        return True
+    else:
+        raise InputError(path, f"unknown header item {item[:40]!r}", src.lineno)
+    return False
+
+
+def _box_bounds(src: _Lines, words: list[str], h: _Header) -> None:
+    """``ITEM: BOX BOUNDS <flags>`` and its three ``lo hi`` lines (orthogonal boxes only)."""
+    if words[:3] == ["xy", "xz", "yz"]:
+        raise InputError(src.path, "triclinic boxes are not supported", src.lineno)
+    if len(words) >= 3:
+        h.flags = (words[0], words[1], words[2])
+    for ax in range(3):
+        s = src.need("box bounds")
+        try:
+            v = [float(x) for x in s.split()]
+            h.lo[ax], h.hi[ax] = v[0], v[1]
+            if not (math.isfinite(v[0]) and math.isfinite(v[1]) and v[0] <= v[1]):
+                raise ValueError
+        except (ValueError, IndexError):
+            raise InputError(src.path, f"bad box bounds {s.strip()!r}", src.lineno) from None
+
+
+def _read_rows(src: _Lines, natoms: int, timestep: int) -> list[str]:
+    """The ``natoms`` data lines of a block (unparsed); a short block is an error naming the line."""
+    rows: list[str] = []
+    nxt = src.next
+    for _ in range(natoms):
+        row = nxt()
+        if row is None or row.startswith("ITEM:"):
+            raise InputError(src.path, f"truncated snapshot at step {timestep}: {natoms} rows "
+                                       f"announced, {len(rows)} found",
+                             src.lineno if row is not None else src.lineno + 1)
+        rows.append(row)
+    return rows

@@ -1,0 +1,76 @@
+"""The ``dump local`` files of a run (pair and wall contacts) and their blocks by time step.
+
+Given with the ``contacts=`` / ``walls=`` options (a path, a glob or a list), else found in the particle
+dump's folder and told apart by their computes (:func:`~demcg.readers.lammps.columns.classify`). Files
+are indexed lazily: the one named after the wanted step first, the others only when it is not there.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ...errors import InputError
+from ..script import Script
+from .columns import classify
+from .dump import DumpBlock, is_dump, read_blocks
+from .series import expand, sort_key, step_from_name
+
+__all__ = ["LocalIndex"]
+
+
+class LocalIndex:
+    """Finds the pair and wall ``dump local`` blocks of a time step."""
+
+    def __init__(self, particle_file: Path, opts: dict[str, Any], script: Script) -> None:
+        self.script = script
+        self.opts = opts
+        self.files: dict[str, list[Path]] = {"pair": [], "wall": []}
+        self.index: dict[str, dict[int, tuple[Path, int]]] = {"pair": {}, "wall": {}}
+        self.scanned: set[Path] = set()
+        for kind, key in (("pair", "contacts"), ("wall", "walls")):
+            spec = opts.get(key)
+            if spec is False:
+                continue
+            if spec is not None:
+                files = expand(spec)
+                for f in files:
+                    if not f.is_file():
+                        raise InputError(f, f"{key} file not found")
+                self.files[kind] = files
+        auto = [k for k, key in (("pair", "contacts"), ("wall", "walls")) if opts.get(key) is None]
+        if auto:
+            self._find_files(particle_file, auto)
+
+    def _find_files(self, particle_file: Path, auto: list[str]) -> None:
+        """The ``dump local`` files next to the particle dump, sorted into the ``auto`` kinds."""
+        for f in sorted(particle_file.parent.iterdir(), key=sort_key):
+            if f == particle_file or is_dump(f) != "ENTRIES":
+                continue
+            b = next(read_blocks(f, parse=False), None)
+            if b is None:
+                continue
+            lkind = classify(b, self.script)
+            if lkind is not None and lkind in auto:
+                self.files[lkind].append(f)
+
+    def find(self, kind: str, step: int) -> DumpBlock | None:
+        """The parsed block of ``kind`` (``"pair"`` or ``"wall"``) at time step ``step``, None if absent."""
+        idx = self.index[kind]
+        if step not in idx:
+            files = self.files[kind]
+            byname = [f for f in files if step_from_name(f) == step]
+            for f in byname + [f for f in files if f not in byname]:
+                if f in self.scanned:
+                    continue
+                self.scanned.add(f)
+                for k, b in enumerate(read_blocks(f, parse=False)):
+                    if b.kind != "ENTRIES":
+                        raise InputError(f, "not a dump local file (no 'ITEM: ENTRIES' header)", b.line - 1)
+                    idx.setdefault(b.timestep, (f, k))
+                if step in idx:
+                    break
+        if step not in idx:
+            return None
+        f, k = idx[step]
+        return next(b for i, b in enumerate(read_blocks(f, want={step})) if i == k)
