@@ -203,7 +203,7 @@ def test_synthetic_column_variants_and_multi_snapshot_file(tmp_path: Path, style
     a, b = _synthetic(seed=1), _synthetic(seed=2)
     f = tmp_path / ("dump.chute.gz" if style == "scaled" else "dump.chute")
     _write_dump(f, [(100, a), (200, b)], style)
-    assert L.detect(f) and L.detect(tmp_path)
+    assert L.guess_can_open(f) and L.guess_can_open(tmp_path)
     assert L.list_times(f) == [100.0, 200.0]
     snaps = list(L.read_series(f, [50.0, 100.0], dt=0.5, fixed_types=[2]))
     assert [s.time for s in snaps] == [50.0, 100.0]
@@ -229,7 +229,7 @@ def test_synthetic_item_time_and_glob(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="several series of particle dumps"):
         L.list_times(tmp_path)
     pattern = tmp_path / "p.*.dump"
-    assert L.detect(pattern)
+    assert L.guess_can_open(pattern)
     assert L.list_times(pattern) == [2.5, 5.0]
     s = next(L.read_series(pattern, [5.0]))
     assert s.metadata["timestep"] == 20 and "time_unit" not in s.metadata
@@ -285,7 +285,7 @@ def test_malformed_dumps_name_file_and_line(tmp_path: Path) -> None:
     # not a dump at all
     bad = tmp_path / "x.dump"
     bad.write_text("hello\n")
-    assert not L.detect(bad)
+    assert not L.guess_can_open(bad)
     with pytest.raises(InputError, match="not a LAMMPS/LIGGGHTS particle dump"):
         L.list_times(bad)
 

@@ -38,7 +38,7 @@ def counts(s: Snapshot) -> tuple[int, ...]:
 
 
 def test_fixture_counts_match_snapshot_summary() -> None:
-    assert M.detect(DATA) and M.detect(FIX) and M.detect(FIX / "chute.fstat.gz")
+    assert M.guess_can_open(DATA) and M.guess_can_open(FIX) and M.guess_can_open(FIX / "chute.fstat.gz")
     (s,) = read_all(DATA)
     assert s.time == 32.5065 and s.format == "mercury"
     # snapshot_summary.txt, first row: 2296 296 3217 1679 141 129 0

@@ -31,7 +31,7 @@ def unpack(tmp_path: Path) -> Path:
 
 def test_liggghts_vtk_matches_dump(tmp_path: Path) -> None:
     f = unpack(tmp_path)
-    assert V.detect(f) and V.detect(tmp_path)
+    assert V.guess_can_open(f) and V.guess_can_open(tmp_path)
     assert V.list_times(tmp_path) == [210000.0]
     assert V.list_times(tmp_path, dt=1e-4) == [pytest.approx(21.0)]
     (s,) = V.read_series(tmp_path, [21.0], dt=1e-4, periodic=(True, True, False), fixed_types=[2])
@@ -88,7 +88,7 @@ def test_synthetic_vtp_series_with_time_and_pvd(tmp_path: Path) -> None:
     pvd.write_text('<?xml version="1.0"?><VTKFile type="Collection"><Collection>'
                    '<DataSet timestep="3" file="out_7.vtp"/><DataSet timestep="2" file="out_0.vtp"/>'
                    "</Collection></VTKFile>")
-    assert V.detect(pvd) and V.list_times(pvd) == [2.0, 3.0]
+    assert V.guess_can_open(pvd) and V.list_times(pvd) == [2.0, 3.0]
     (s,) = V.read_series(pvd, [3.0])
     np.testing.assert_array_equal(np.sort(s.particles.id), np.arange(1, 8))
 

@@ -40,7 +40,7 @@ from .text import head_lines, open_text, parse_rows
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["detect", "list_times", "read_series", "Restart", "read_restart"]
+__all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "Restart", "read_restart"]
 
 _EXTS = (".data", ".fstat", ".restart")
 
@@ -105,7 +105,7 @@ def _files(path: Path) -> _Files:
     return _Files(data, _with(base, ".fstat"), _with(base, ".restart"))
 
 
-def detect(path: Path) -> bool:
+def guess_can_open(path: Path) -> bool:
     """True for ``<name>.data``/``.fstat``/``.restart`` (or the bare ``<name>``) of a MercuryDPM run, or its folder."""
     p = Path(path)
     if p.is_file():
@@ -129,6 +129,10 @@ def detect(path: Path) -> bool:
     except InputError:
         return False
     return True
+
+
+#: the former name of :func:`guess_can_open`
+detect = guess_can_open
 
 
 # ----------------------------------------------------------------------------------------- restart
@@ -376,7 +380,7 @@ def list_times(path: Path, **options: Any) -> list[float]:
     return [b.time for b in _data_blocks(f.data, None, parse=False)]
 
 
-def read_series(path: Path, times: list[float], **options: Any) -> Iterator[Snapshot]:
+def read_series(path: Path, times: Sequence[float], **options: Any) -> Iterator[Snapshot]:
     """One :class:`Snapshot` per requested time, from the matching ``.data`` and ``.fstat`` blocks."""
     f = _files(Path(path))
     rs = read_restart(f.restart) if f.restart is not None else None
@@ -392,6 +396,11 @@ def read_series(path: Path, times: list[float], **options: Any) -> Iterator[Snap
         if not match:
             raise InputError(f.data, f"no block at t = {t:g}")
         yield _build(f, rs, blocks[match[0]], options)
+
+
+def read(path: Path, time: float, **options: Any) -> Snapshot:
+    """The snapshot at ``time`` (simulation units), one of :func:`list_times`."""
+    return next(iter(read_series(path, [time], **options)))
 
 
 def _build(f: _Files, rs: Restart | None, b: _Block, opts: dict[str, Any]) -> Snapshot:

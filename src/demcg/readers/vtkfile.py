@@ -20,7 +20,7 @@ import glob as _glob
 import re
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,7 +34,7 @@ from .script import Script, parse_script, script_candidates
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["detect", "list_times", "read_series", "ARRAY_NAMES"]
+__all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "ARRAY_NAMES"]
 
 EXTS = (".vtk", ".vtp", ".vtu")
 #: accepted array names per quantity (first found wins)
@@ -94,7 +94,7 @@ def _files(path: Path) -> list[Path]:
     return sorted(files, key=lambda f: (_number(f) is None, _number(f) or 0.0, f.name))
 
 
-def detect(path: Path) -> bool:
+def guess_can_open(path: Path) -> bool:
     """True for a ``.vtk``/``.vtp``/``.vtu``/``.pvd`` file, or a folder/glob of such files."""
     p = Path(path)
     if p.is_file():
@@ -104,6 +104,10 @@ def detect(path: Path) -> bool:
     except (InputError, OSError):
         return False
     return True
+
+
+#: the former name of :func:`guess_can_open`
+detect = guess_can_open
 
 
 def _read(path: Path) -> Any:
@@ -314,7 +318,7 @@ def list_times(path: Path, **options: Any) -> list[float]:
     return [it.time for it in _items(Path(path), options)]
 
 
-def read_series(path: Path, times: list[float], **options: Any) -> Iterator[Snapshot]:
+def read_series(path: Path, times: Sequence[float], **options: Any) -> Iterator[Snapshot]:
     """One :class:`Snapshot` per requested time (particles only)."""
     items = _items(Path(path), options)
     for t in times:
@@ -322,6 +326,11 @@ def read_series(path: Path, times: list[float], **options: Any) -> Iterator[Snap
         if not cand:
             raise InputError(path, f"no VTK file at time {t:g}")
         yield _build(cand[0], options, items)
+
+
+def read(path: Path, time: float, **options: Any) -> Snapshot:
+    """The snapshot at ``time`` [s], one of :func:`list_times`."""
+    return next(iter(read_series(path, [time], **options)))
 
 
 def _array(mesh: Any, key: str, opts: dict[str, Any], path: Path, ncomp: int) -> FloatArray | None:

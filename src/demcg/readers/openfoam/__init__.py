@@ -21,7 +21,7 @@ from ...snapshot import Snapshot
 from .case import FoamCase, find_root
 from .cloud import force_check, read_raw, recover, to_snapshot
 
-__all__ = ["detect", "list_times", "read_series", "read_time", "demo_case", "force_check", "check_forces",
+__all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "read_time", "demo_case", "force_check", "check_forces",
            "FoamCase", "read_raw", "recover"]
 
 
@@ -37,6 +37,10 @@ def detect(path: Path) -> bool:
         return any(_has_time_with_lagrangian(parent) for parent in [root, *sorted(root.glob("processor*"))[:1]])
     except OSError:
         return False
+
+
+#: the reader contract's name (:class:`demcg.readers.contract.Reader`) of :func:`detect`
+guess_can_open = detect
 
 
 def _has_time_with_lagrangian(p: Path) -> bool:
@@ -79,6 +83,11 @@ def read_series(path: Path, times: Sequence[float], cloud: str | None = None, ns
     entries = [case.entry(t) for t in times]
     for e in entries:
         yield to_snapshot(case, e, nsub)
+
+
+def read(path: Path, time: float, cloud: str | None = None, nsub: int | None = None, **options: Any) -> Snapshot:
+    """The snapshot at ``time`` [s], one of :func:`list_times` (as :func:`read_series` with one time)."""
+    return next(iter(read_series(path, [time], cloud=cloud, nsub=nsub, **options)))
 
 
 def read_time(path: str | Path, time: float | str, cloud: str | None = None, nsub: int | None = None) -> Snapshot:
