@@ -404,76 +404,20 @@ def read(path: Path, time: float, **options: Any) -> Snapshot:
 
 
 def _build(f: _Files, rs: Restart | None, b: _Block, opts: dict[str, Any]) -> Snapshot:
+    """The snapshot of ``.data`` block ``b``, with the restart's setup and the matching ``.fstat`` block."""
     assert b.rows is not None
-    d = b.rows
-    n = d.shape[0]
-    hdr = b.header
     notes: list[str] = []
-    if len(hdr) == 8:
-        dim = 3
-        pos = d[:, 0:3].copy()
-        vel = d[:, 3:6].copy()
-        rad = d[:, 6].copy()
-        om = d[:, 10:13].copy()
-        info = d[:, 13]
-        lo = np.array(hdr[2:5])
-        hi = np.array(hdr[5:8])
-    else:
-        dim = 2
-        pos = np.column_stack([d[:, 0], d[:, 1], np.zeros(n)])
-        vel = np.column_stack([d[:, 2], d[:, 3], np.zeros(n)])
-        rad = d[:, 4].copy()
-        om = np.column_stack([np.zeros(n), np.zeros(n), -d[:, 6]])
-        info = d[:, 7]
-        lo = np.array([hdr[2], hdr[3], -0.5])
-        hi = np.array([hdr[4], hdr[5], 0.5])
-        notes.append("2-D run: z set to 0, domain thickness 1 along z")
+    dim, pos, vel, rad, om, info, lo, hi = _columns(b, notes)
     if np.any(rad <= 0):
         k = int(np.nonzero(rad <= 0)[0][0])
         raise InputError(f.data, "particle radius must be positive", b.line + k)
-    species = info.astype(np.int64)
-    use_restart = rs is not None and rs.species.size == n
-    if rs is not None and not use_restart:
-        notes.append(f"restart file has {rs.species.size} particles, data block {n}: species from column 14, "
-                     "fixed flags from fixed_species=")
-    dens_opt = opts.get("density")
-    if use_restart and rs is not None:
-        species = rs.species.copy()
-    if dens_opt is not None:
-        if isinstance(dens_opt, dict):
-            dens = {int(k): float(v) for k, v in dens_opt.items()}
-        else:
-            dens = {int(s): float(dens_opt) for s in np.unique(species)}
-    elif rs is not None and rs.densities:
-        dens = rs.densities
-    else:
-        raise InputError(f.data, "no .restart file next to it to give the species densities; pass density=")
-    miss = sorted(set(np.unique(species).tolist()) - set(dens))
-    if miss:
-        raise InputError(f.restart or f.data, f"no density for species {miss}")
-    rho = np.array([dens[int(s)] for s in species])
+    n = pos.shape[0]
+    species, use_restart = _species(info, rs, notes)
+    rho = _densities(species, f, rs, opts)
     vol = (4.0 / 3.0 * np.pi * rad**3) if dim == 3 else (np.pi * rad**2)  # MercuryDPM 2-D: disc area
     mass = rho * vol
-    fixed = np.zeros(n, bool)
-    if opts.get("fixed_species") is not None:
-        fs = opts["fixed_species"]
-        fs = [fs] if isinstance(fs, int | np.integer) else list(fs)
-        fixed = np.isin(species, np.asarray(fs, np.int64))
-    elif use_restart and rs is not None:
-        fixed = rs.inv_mass == 0
-    else:
-        notes.append("fixed particles unknown (no matching .restart): none marked fixed")
-    periodic: tuple[bool, bool, bool]
-    if opts.get("periodic") is not None:
-        pp = [bool(x) for x in opts["periodic"]]
-        if len(pp) != 3:
-            raise ParameterError("periodic must be three booleans")
-        periodic = (pp[0], pp[1], pp[2])
-    elif rs is not None:
-        periodic = rs.periodic
-    else:
-        periodic = (False, False, False)
-        notes.append("periodicity unknown (no .restart): none assumed")
+    fixed = _fixed(species, rs, use_restart, opts, notes)
+    periodic = _periodic(rs, opts, notes)
     particles = Particles(np.arange(n, dtype=np.int64), pos, vel, om, 2.0 * rad, mass, rho, fixed)
 
     contacts = Contacts.empty()
@@ -500,6 +444,82 @@ def _build(f: _Files, rs: Restart | None, b: _Block, opts: dict[str, Any]) -> Sn
                     gravity=None if rs is None or rs.gravity is None else rs.gravity.copy(),
                     source=str(f.data), format="mercury", wall_names=wall_names, metadata=meta)
     return snap.validate()
+
+
+def _columns(b: _Block, notes: list[str]) -> tuple[int, FloatArray, FloatArray, FloatArray, FloatArray,
+                                                    FloatArray, FloatArray, FloatArray]:
+    """(dim, position, velocity, radius, angular velocity, info, lower, upper) of a 3-D or 2-D block."""
+    assert b.rows is not None
+    d = b.rows
+    n = d.shape[0]
+    hdr = b.header
+    if len(hdr) == 8:
+        return (3, d[:, 0:3].copy(), d[:, 3:6].copy(), d[:, 6].copy(), d[:, 10:13].copy(), d[:, 13],
+                np.array(hdr[2:5]), np.array(hdr[5:8]))
+    notes.append("2-D run: z set to 0, domain thickness 1 along z")
+    return (2, np.column_stack([d[:, 0], d[:, 1], np.zeros(n)]), np.column_stack([d[:, 2], d[:, 3], np.zeros(n)]),
+            d[:, 4].copy(), np.column_stack([np.zeros(n), np.zeros(n), -d[:, 6]]), d[:, 7],
+            np.array([hdr[2], hdr[3], -0.5]), np.array([hdr[4], hdr[5], 0.5]))
+
+
+def _species(info: FloatArray, rs: Restart | None, notes: list[str]) -> tuple[NDArray[np.int64], bool]:
+    """Species per particle (the restart's when it has as many particles, else the info column) and
+    whether the restart's particles match the block's."""
+    n = info.shape[0]
+    species = info.astype(np.int64)
+    use_restart = rs is not None and rs.species.size == n
+    if rs is not None and not use_restart:
+        notes.append(f"restart file has {rs.species.size} particles, data block {n}: species from column 14, "
+                     "fixed flags from fixed_species=")
+    if use_restart and rs is not None:
+        species = rs.species.copy()
+    return species, use_restart
+
+
+def _densities(species: NDArray[np.int64], f: _Files, rs: Restart | None, opts: dict[str, Any]) -> FloatArray:
+    """Material density per particle: ``density=`` (a number or species -> number), else the restart's."""
+    dens_opt = opts.get("density")
+    if dens_opt is not None:
+        if isinstance(dens_opt, dict):
+            dens = {int(k): float(v) for k, v in dens_opt.items()}
+        else:
+            dens = {int(s): float(dens_opt) for s in np.unique(species)}
+    elif rs is not None and rs.densities:
+        dens = rs.densities
+    else:
+        raise InputError(f.data, "no .restart file next to it to give the species densities; pass density=")
+    miss = sorted(set(np.unique(species).tolist()) - set(dens))
+    if miss:
+        raise InputError(f.restart or f.data, f"no density for species {miss}")
+    return np.array([dens[int(s)] for s in species])
+
+
+def _fixed(species: NDArray[np.int64], rs: Restart | None, use_restart: bool, opts: dict[str, Any],
+           notes: list[str]) -> NDArray[np.bool_]:
+    """Fixed particles: of the species ``fixed_species=``, else those of zero inverse mass in the restart."""
+    fixed = np.zeros(species.shape[0], bool)
+    if opts.get("fixed_species") is not None:
+        fs = opts["fixed_species"]
+        fs = [fs] if isinstance(fs, int | np.integer) else list(fs)
+        fixed = np.isin(species, np.asarray(fs, np.int64))
+    elif use_restart and rs is not None:
+        fixed = rs.inv_mass == 0
+    else:
+        notes.append("fixed particles unknown (no matching .restart): none marked fixed")
+    return fixed
+
+
+def _periodic(rs: Restart | None, opts: dict[str, Any], notes: list[str]) -> tuple[bool, bool, bool]:
+    """Periodic axes: ``periodic=``, else the restart's periodic boundaries, else none."""
+    if opts.get("periodic") is not None:
+        pp = [bool(x) for x in opts["periodic"]]
+        if len(pp) != 3:
+            raise ParameterError("periodic must be three booleans")
+        return (pp[0], pp[1], pp[2])
+    if rs is not None:
+        return rs.periodic
+    notes.append("periodicity unknown (no .restart): none assumed")
+    return (False, False, False)
 
 
 def _contacts(fb: _Block, path: Path, p: Particles) -> tuple[Contacts, Walls, dict[str, Any]]:
