@@ -374,65 +374,18 @@ class Snapshot:
         >>> s.contacts.branch.tolist(), float(s.contact_virial()[0, 0])
         ([[-0.01, 0.0, 0.0]], -0.01)
         """
-        pos = _f64(position)
-        if pos.ndim != 2 or pos.shape[1] != 3:
-            raise ParameterError(f"position must be (N, 3), got {pos.shape}")
-        n = pos.shape[0]
-        d = np.broadcast_to(_f64(diameter), (n,)).copy()
-        vel = np.zeros((n, 3)) if velocity is None else _f64(velocity, (n, 3))
-        om = np.zeros((n, 3)) if angular_velocity is None else _f64(angular_velocity, (n, 3))
-        vol = np.pi / 6.0 * d**3
-        if mass is not None:
-            m = np.broadcast_to(_f64(mass), (n,)).copy()
-            rho = m / vol if density is None else np.broadcast_to(_f64(density), (n,)).copy()
-        elif density is not None:
-            rho = np.broadcast_to(_f64(density), (n,)).copy()
-            m = rho * vol
-        else:
-            raise ParameterError("give mass or density")
-        ids = np.arange(n, dtype=np.int64) if id is None else _i64(id)
-        fx = np.zeros(n, bool) if fixed is None else np.asarray(fixed, bool).reshape(n)
-        particles = Particles(ids, pos, vel, om, d, m, rho, fx)
-
+        particles = _particles(position, diameter, velocity, angular_velocity, mass, density, id, fixed)
+        pos = particles.position
         if bounds is None:
-            r = (0.5 * d.max()) if n else 0.0
-            b = np.array([pos.min(axis=0) - r, pos.max(axis=0) + r]) if n else np.zeros((2, 3))
+            r = (0.5 * particles.diameter.max()) if particles.n else 0.0
+            b = np.array([pos.min(axis=0) - r, pos.max(axis=0) + r]) if particles.n else np.zeros((2, 3))
         else:
             b = _f64(bounds, (2, 3))
         per = tuple(bool(x) for x in np.asarray(periodic).reshape(3))
-
-        if contact_i is not None:
-            ci, cj = _i64(contact_i), _i64(contact_j if contact_j is not None else [])
-            if ci.shape != cj.shape:
-                raise ParameterError("contact_i and contact_j differ in length")
-            if ci.size and (min(ci.min(), cj.min()) < 0 or max(ci.max(), cj.max()) >= n):
-                raise ParameterError(f"a contact names a particle index outside 0..{n - 1}")
-            cf = _f64(contact_force, (ci.size, 3)) if contact_force is not None else np.zeros((ci.size, 3))
-            br = minimum_image(pos[ci] - pos[cj], b[1] - b[0], per)
-            if contact_point is None:
-                nrm = np.linalg.norm(br, axis=1, keepdims=True)
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    unit = np.where(nrm > 0, br / nrm, 0.0)
-                cp = pos[ci] - 0.5 * d[ci, None] * unit
-            else:
-                cp = _f64(contact_point, (ci.size, 3))
-            contacts = Contacts(ci, cj, cf, br, cp)
-        else:
-            contacts = Contacts.empty()
-
-        if wall_i is not None:
-            wi = _i64(wall_i)
-            if wall_force is None or wall_point is None:
-                raise ParameterError("wall contacts need wall_force and wall_point")
-            wf = _f64(wall_force, (wi.size, 3))
-            wp = _f64(wall_point, (wi.size, 3))
-            if wi.size and (wi.min() < 0 or wi.max() >= n):
-                raise ParameterError(f"a wall contact names a particle index outside 0..{n - 1}")
-            wb = minimum_image(pos[wi] - wp, b[1] - b[0], per)
-            walls = Walls(wi, wf, wp, wb, -np.ones(wi.size, np.int64))
-        else:
-            walls = Walls.empty()
-
+        contacts = Contacts.empty() if contact_i is None else _contacts(
+            particles, contact_i, contact_j, contact_force, contact_point, b[1] - b[0], per)
+        walls = Walls.empty() if wall_i is None else _walls(particles, wall_i, wall_force, wall_point,
+                                                            b[1] - b[0], per)
         snap = cls(
             time=float(time),
             particles=particles,
@@ -464,6 +417,66 @@ class Snapshot:
             "periodic": list(self.periodic),
             "dim": self.dim,
         }
+
+
+def _particles(position: ArrayLike, diameter: ArrayLike, velocity: ArrayLike | None,
+               angular_velocity: ArrayLike | None, mass: ArrayLike | None, density: ArrayLike | float | None,
+               id: ArrayLike | None, fixed: ArrayLike | None) -> Particles:
+    """The particles of :meth:`Snapshot.from_arrays` (scalars broadcast; mass from density or vice versa)."""
+    pos = _f64(position)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ParameterError(f"position must be (N, 3), got {pos.shape}")
+    n = pos.shape[0]
+    d = np.broadcast_to(_f64(diameter), (n,)).copy()
+    vel = np.zeros((n, 3)) if velocity is None else _f64(velocity, (n, 3))
+    om = np.zeros((n, 3)) if angular_velocity is None else _f64(angular_velocity, (n, 3))
+    vol = np.pi / 6.0 * d**3
+    if mass is not None:
+        m = np.broadcast_to(_f64(mass), (n,)).copy()
+        rho = m / vol if density is None else np.broadcast_to(_f64(density), (n,)).copy()
+    elif density is not None:
+        rho = np.broadcast_to(_f64(density), (n,)).copy()
+        m = rho * vol
+    else:
+        raise ParameterError("give mass or density")
+    ids = np.arange(n, dtype=np.int64) if id is None else _i64(id)
+    fx = np.zeros(n, bool) if fixed is None else np.asarray(fixed, bool).reshape(n)
+    return Particles(ids, pos, vel, om, d, m, rho, fx)
+
+
+def _contacts(p: Particles, contact_i: ArrayLike, contact_j: ArrayLike | None, contact_force: ArrayLike | None,
+              contact_point: ArrayLike | None, period: FloatArray, per: tuple[bool, ...]) -> Contacts:
+    """Pair contacts of :meth:`Snapshot.from_arrays`: branch ``x_i - x_j`` (minimum image), point at ``r_i`` from i."""
+    n, pos, d = p.n, p.position, p.diameter
+    ci, cj = _i64(contact_i), _i64(contact_j if contact_j is not None else [])
+    if ci.shape != cj.shape:
+        raise ParameterError("contact_i and contact_j differ in length")
+    if ci.size and (min(ci.min(), cj.min()) < 0 or max(ci.max(), cj.max()) >= n):
+        raise ParameterError(f"a contact names a particle index outside 0..{n - 1}")
+    cf = _f64(contact_force, (ci.size, 3)) if contact_force is not None else np.zeros((ci.size, 3))
+    br = minimum_image(pos[ci] - pos[cj], period, per)
+    if contact_point is None:
+        nrm = np.linalg.norm(br, axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            unit = np.where(nrm > 0, br / nrm, 0.0)
+        cp = pos[ci] - 0.5 * d[ci, None] * unit
+    else:
+        cp = _f64(contact_point, (ci.size, 3))
+    return Contacts(ci, cj, cf, br, cp)
+
+
+def _walls(p: Particles, wall_i: ArrayLike, wall_force: ArrayLike | None, wall_point: ArrayLike | None,
+           period: FloatArray, per: tuple[bool, ...]) -> Walls:
+    """Wall contacts of :meth:`Snapshot.from_arrays`: branch ``x_i - point`` (minimum image), wall index -1."""
+    wi = _i64(wall_i)
+    if wall_force is None or wall_point is None:
+        raise ParameterError("wall contacts need wall_force and wall_point")
+    wf = _f64(wall_force, (wi.size, 3))
+    wp = _f64(wall_point, (wi.size, 3))
+    if wi.size and (wi.min() < 0 or wi.max() >= p.n):
+        raise ParameterError(f"a wall contact names a particle index outside 0..{p.n - 1}")
+    wb = minimum_image(p.position[wi] - wp, period, per)
+    return Walls(wi, wf, wp, wb, -np.ones(wi.size, np.int64))
 
 
 def as_path(path: str | Path) -> Path:
