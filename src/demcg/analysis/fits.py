@@ -287,20 +287,11 @@ def fit_bagnold(
     yy, uu = _pair(y, u, "y", column)
     ok = np.isfinite(yy) & np.isfinite(uu)
     yy, uu = yy[ok], uu[ok]
-    h_source = "given"
-    surface: float | None = None
-    bottom: float | None = None
-    if rho is not None:
-        ry = yy if rho_y is None else _arr(rho_y, "rho_y")
-        rr = _arr(rho, "rho")
-        if rho_y is None and rr.size != ok.size:
-            raise ParameterError(f"rho has {rr.size} values, y has {ok.size}")
-        if rho_y is None:
-            rr = rr[ok]
-        bottom, surface = bed_limits(ry, rr, fraction)
+    bottom, surface = _bed_from_density(yy, ok, rho, rho_y, fraction)
     if base is None:
         base = bottom if bottom is not None else (float(np.min(yy)) if yy.size else 0.0)
     base = float(base)
+    h_source = "given"
     if h is None:
         if surface is not None:
             h = surface - base
@@ -319,26 +310,50 @@ def fit_bagnold(
         lo, hi = max(lo, float(fit_range[0])), min(hi, float(fit_range[1]))
     sel = (z >= lo - 1e-12 * h) & (z <= hi + 1e-12 * h)
     z, uu, ysel = z[sel], uu[sel], yy[sel]
-    k = 3 if fit_h else 2
-    _need(z.size, k, "Bagnold")
+    _need(z.size, 3 if fit_h else 2, "Bagnold")
+    (A, A_se), (h, h_se), (U_min, U_se) = _bagnold_parameters(z, uu, h, fit_h)
+    r2, rms = _stats(uu, bagnold(z, A, h, U_min))
+    return BagnoldFit(
+        A=A, A_se=A_se, h=h, h_se=h_se, U_min=U_min, U_min_se=U_se, base=base, h_source=h_source,
+        r2=r2, rms=rms, n=int(z.size), y_range=(float(ysel.min()), float(ysel.max())), column=column,
+    )
+
+
+def _bed_from_density(yy: FloatArray, ok: NDArray[np.bool_], rho: ArrayLike | None, rho_y: ArrayLike | None,
+                      fraction: float) -> tuple[float | None, float | None]:
+    """(bottom, surface) of the bed from the density profile (``None, None`` without one).
+
+    ``ok`` is the mask of finite velocity samples; ``rho`` is at those samples' ``y`` unless ``rho_y`` is given.
+    """
+    if rho is None:
+        return None, None
+    ry = yy if rho_y is None else _arr(rho_y, "rho_y")
+    rr = _arr(rho, "rho")
+    if rho_y is None and rr.size != ok.size:
+        raise ParameterError(f"rho has {rr.size} values, y has {ok.size}")
+    if rho_y is None:
+        rr = rr[ok]
+    return bed_limits(ry, rr, fraction)
+
+
+def _bagnold_parameters(z: FloatArray, u: FloatArray, h: float, fit_h: bool
+                        ) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+    """((A, se), (h, se), (U_min, se)) at heights ``z`` above the base: linear for a fixed ``h`` (its se NaN),
+    else the nonlinear fit started from the linear one."""
     # linear solve for fixed h (exact), also the start of the nonlinear fit
-    c, cov = _linear_lsq([h**1.5 - (h - np.clip(z, 0, h)) ** 1.5, np.ones_like(z)], uu)
+    c, cov = _linear_lsq([h**1.5 - (h - np.clip(z, 0, h)) ** 1.5, np.ones_like(z)], u)
     A, U_min = float(c[0]), float(c[1])
     A_se, U_se, h_se = _se(cov, 0), _se(cov, 1), float("nan")
     if fit_h:
         zmax = float(np.max(z))
         p0s = [(A, h, U_min), (A, max(h, zmax) * 1.1, U_min), (A, max(h, zmax) * 1.5, U_min)]
         popt, pcov = _nonlinear(
-            lambda zz, a, hh, um: bagnold(zz, a, hh, um), z, uu, p0s,
+            lambda zz, a, hh, um: bagnold(zz, a, hh, um), z, u, p0s,
             ([-np.inf, zmax, -np.inf], [np.inf, np.inf, np.inf]), "Bagnold",
         )
         A, h, U_min = (float(v) for v in popt)
         A_se, h_se, U_se = _se(pcov, 0), _se(pcov, 1), _se(pcov, 2)
-    r2, rms = _stats(uu, bagnold(z, A, h, U_min))
-    return BagnoldFit(
-        A=A, A_se=A_se, h=h, h_se=h_se, U_min=U_min, U_min_se=U_se, base=base, h_source=h_source,
-        r2=r2, rms=rms, n=int(z.size), y_range=(float(ysel.min()), float(ysel.max())), column=column,
-    )
+    return (A, A_se), (h, h_se), (U_min, U_se)
 
 
 # -------------------------------------------------------------------------- hydrostatic / Janssen
@@ -608,7 +623,32 @@ def fit_janssen(
     if y_min is not None:
         sel &= yy >= y_min
     ys_, ps_ = yy[sel], pp[sel]
-    source: str
+    source, fixed, rbg_se = _janssen_slope(rho_b_g, rr, g, hydrostatic)
+    _need(int(ys_.size), 2 if fixed is not None else 3, "Janssen")
+    (a, a_se), (lam, lam_se), (ys, ys_se) = _janssen_parameters(ys_, ps_, fixed, hydrostatic)
+    if fixed is None:
+        rbg_se = a_se
+    r2, rms = _stats(ps_, janssen(ys - ys_, a, lam))
+    r2_h, _ = _stats(ps_, hydrostatic.predict(ys_))
+    x_star = janssen_part_ratio(part_tol)
+    dmax_data = float(np.max(ys - ys_))
+    dp = _part_depth(hydrostatic, a, lam, ys, dmax_data, part_tol)
+    mu_w_K = mu_w_K_se = None
+    if width is not None:
+        mu_w_K = width / (2.0 * lam)
+        mu_w_K_se = width / (2.0 * lam**2) * lam_se
+    return JanssenFit(
+        rho_b_g=a, rho_b_g_se=rbg_se, rho_b_g_source=source, y_s=ys, y_s_se=ys_se, lam=lam, lam_se=lam_se,
+        width=width, mu_w_K=mu_w_K, mu_w_K_se=mu_w_K_se, r2=r2, rms=rms, r2_hydrostatic=r2_h,
+        depth_part=dp, depth_part_janssen=x_star * lam, depth_part_janssen_se=x_star * lam_se,
+        part_tol=part_tol, max_depth=dmax_data, n=int(ys_.size),
+        y_range=(float(ys_.min()), float(ys_.max())), hydrostatic=hydrostatic,
+    )
+
+
+def _janssen_slope(rho_b_g: str | float, rr: FloatArray | None, g: float,
+                   hydrostatic: HydrostaticFit) -> tuple[str, float | None, float]:
+    """(source, fixed rho_b_g [Pa/m] or None when fitted, its standard error) of the ``rho_b_g=`` choice."""
     rbg_se = float("nan")
     fixed: float | None
     if rho_b_g == "auto":
@@ -629,8 +669,13 @@ def fit_janssen(
         source, fixed = "given", float(rho_b_g)
         if not fixed > 0:
             raise ParameterError(f"rho_b_g must be positive, got {fixed}")
-    k = 2 if fixed is not None else 3
-    _need(int(ys_.size), k, "Janssen")
+    return source, fixed, rbg_se
+
+
+def _janssen_parameters(ys_: FloatArray, ps_: FloatArray, fixed: float | None, hydrostatic: HydrostaticFit
+                        ) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+    """((rho_b_g, se), (lambda, se), (y_s, se)) of the nonlinear fit, started from the hydrostatic fit and
+    lambda = 0.3, 1, 3, 10 times the data's depth; with ``fixed`` rho_b_g (its se NaN) only lambda and y_s."""
     dmax = float(np.max(hydrostatic.y_s - ys_))
     ys0, a0 = hydrostatic.y_s, hydrostatic.rho_b_g
     lam0s = [f * max(dmax, 1e-12) for f in (0.3, 1.0, 3.0, 10.0)]
@@ -643,36 +688,17 @@ def fit_janssen(
         popt, pcov = _nonlinear(
             model2, ys_, ps_, [(lam, ys0) for lam in lam0s], ([1e-12, -np.inf], [np.inf, np.inf]), "Janssen"
         )
-        lam, ys = float(popt[0]), float(popt[1])
-        lam_se, ys_se = _se(pcov, 0), _se(pcov, 1)
-        a = a_fix
-    else:
+        return (a_fix, float("nan")), (float(popt[0]), _se(pcov, 0)), (float(popt[1]), _se(pcov, 1))
 
-        def model3(yv: FloatArray, aa: float, lam: float, ys: float) -> FloatArray:
-            return janssen(ys - yv, aa, lam)
+    def model3(yv: FloatArray, aa: float, lam: float, ys: float) -> FloatArray:
+        return janssen(ys - yv, aa, lam)
 
-        popt, pcov = _nonlinear(
-            model3, ys_, ps_, [(a0, lam, ys0) for lam in lam0s],
-            ([0.0, 1e-12, -np.inf], [np.inf, np.inf, np.inf]), "Janssen",
-        )
-        a, lam, ys = (float(v) for v in popt)
-        rbg_se, lam_se, ys_se = _se(pcov, 0), _se(pcov, 1), _se(pcov, 2)
-    r2, rms = _stats(ps_, janssen(ys - ys_, a, lam))
-    r2_h, _ = _stats(ps_, hydrostatic.predict(ys_))
-    x_star = janssen_part_ratio(part_tol)
-    dmax_data = float(np.max(ys - ys_))
-    dp = _part_depth(hydrostatic, a, lam, ys, dmax_data, part_tol)
-    mu_w_K = mu_w_K_se = None
-    if width is not None:
-        mu_w_K = width / (2.0 * lam)
-        mu_w_K_se = width / (2.0 * lam**2) * lam_se
-    return JanssenFit(
-        rho_b_g=a, rho_b_g_se=rbg_se, rho_b_g_source=source, y_s=ys, y_s_se=ys_se, lam=lam, lam_se=lam_se,
-        width=width, mu_w_K=mu_w_K, mu_w_K_se=mu_w_K_se, r2=r2, rms=rms, r2_hydrostatic=r2_h,
-        depth_part=dp, depth_part_janssen=x_star * lam, depth_part_janssen_se=x_star * lam_se,
-        part_tol=part_tol, max_depth=dmax_data, n=int(ys_.size),
-        y_range=(float(ys_.min()), float(ys_.max())), hydrostatic=hydrostatic,
+    popt, pcov = _nonlinear(
+        model3, ys_, ps_, [(a0, lam, ys0) for lam in lam0s],
+        ([0.0, 1e-12, -np.inf], [np.inf, np.inf, np.inf]), "Janssen",
     )
+    a, lam, ys = (float(v) for v in popt)
+    return (a, _se(pcov, 0)), (lam, _se(pcov, 1)), (ys, _se(pcov, 2))
 
 
 def _part_depth(h: HydrostaticFit, a: float, lam: float, ys: float, dmax: float, tol: float) -> float:
