@@ -364,11 +364,50 @@ def _bbox(f: Path) -> FloatArray | None:
 
 
 def _build(it: _Item, opts: dict[str, Any], items: list[_Item]) -> Snapshot:
+    """The snapshot of one VTK file (particles only)."""
     f = it.path
     mesh = _read(f)
     n = int(mesh.n_points)
     pos = np.asarray(mesh.points, dtype=np.float64).reshape(n, 3).copy()
     notes: list[str] = []
+    diam, mass, rho = _size_and_mass(mesh, opts, f)
+    vel = _array(mesh, "velocity", opts, f, 3)
+    if vel is None:
+        vel = np.zeros((n, 3))
+        notes.append("no velocity array: v = 0")
+    om = _array(mesh, "angular_velocity", opts, f, 3)
+    if om is None:
+        om = np.zeros((n, 3))
+        notes.append("no angular velocity array: omega = 0")
+    idf = _array(mesh, "id", opts, f, 1)
+    ids = idf.astype(np.int64) if idf is not None else np.arange(n, dtype=np.int64)
+    typ = _array(mesh, "type", opts, f, 1)
+    fixed = np.zeros(n, bool)
+    if opts.get("fixed_types") is not None:
+        if typ is None:
+            raise InputError(f, "fixed_types given but the file has no type array")
+        ft = opts["fixed_types"]
+        ft = [ft] if isinstance(ft, int | np.integer) else list(ft)
+        fixed = np.isin(typ.astype(np.int64), np.asarray(ft, np.int64))
+    bounds = _domain(f, pos, diam, opts, notes)
+    periodic = _periodic(f, opts)
+    L = bounds[1] - bounds[0]
+    for ax in range(3):
+        if periodic[ax] and L[ax] > 0:
+            pos[:, ax] = bounds[0, ax] + np.mod(pos[:, ax] - bounds[0, ax], L[ax])
+    order = np.argsort(ids, kind="stable")
+    particles = Particles(ids[order], pos[order], vel[order], om[order], diam[order], mass[order], rho[order],
+                          fixed[order])
+    meta = _meta(it, mesh, typ, order, opts, notes)
+    snap = Snapshot(time=float(it.time), particles=particles, bounds=bounds, periodic=periodic,
+                    gravity=None if opts.get("gravity") is None else np.asarray(opts["gravity"], float).reshape(3),
+                    source=str(f), format="vtk", metadata=meta)
+    return snap.validate()
+
+
+def _size_and_mass(mesh: Any, opts: dict[str, Any], f: Path) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Diameters [m], masses [kg] and densities [kg/m^3] (from the arrays, else ``diameter=``/``density=``)."""
+    n = int(mesh.n_points)
     rad = _array(mesh, "radius", opts, f, 1)
     diam = 2.0 * rad if rad is not None else _array(mesh, "diameter", opts, f, 1)
     if diam is None:
@@ -388,34 +427,24 @@ def _build(it: _Item, opts: dict[str, Any], items: list[_Item]) -> Snapshot:
             rho_a = np.full(n, float(opts["density"]))
         rho = rho_a
         mass = rho * vol
-    vel = _array(mesh, "velocity", opts, f, 3)
-    if vel is None:
-        vel = np.zeros((n, 3))
-        notes.append("no velocity array: v = 0")
-    om = _array(mesh, "angular_velocity", opts, f, 3)
-    if om is None:
-        om = np.zeros((n, 3))
-        notes.append("no angular velocity array: omega = 0")
-    idf = _array(mesh, "id", opts, f, 1)
-    ids = idf.astype(np.int64) if idf is not None else np.arange(n, dtype=np.int64)
-    typ = _array(mesh, "type", opts, f, 1)
-    fixed = np.zeros(n, bool)
-    if opts.get("fixed_types") is not None:
-        if typ is None:
-            raise InputError(f, "fixed_types given but the file has no type array")
-        ft = opts["fixed_types"]
-        ft = [ft] if isinstance(ft, int | np.integer) else list(ft)
-        fixed = np.isin(typ.astype(np.int64), np.asarray(ft, np.int64))
+    return diam, mass, rho
+
+
+def _domain(f: Path, pos: FloatArray, diam: FloatArray, opts: dict[str, Any], notes: list[str]) -> FloatArray:
+    """(2, 3) domain [m]: ``bounds=``, else the LIGGGHTS boundingBox file, else the particles' extent."""
+    n = pos.shape[0]
     if opts.get("bounds") is not None:
-        bounds = np.asarray(opts["bounds"], dtype=np.float64).reshape(2, 3)
-    else:
-        bb = _bbox(f)
-        if bb is not None:
-            bounds = bb
-        else:
-            r = float(diam.max()) / 2 if n else 0.0
-            bounds = np.array([pos.min(0) - r, pos.max(0) + r]) if n else np.zeros((2, 3))
-            notes.append("domain = particle extent (no bounds= and no boundingBox file)")
+        return np.asarray(opts["bounds"], dtype=np.float64).reshape(2, 3)
+    bb = _bbox(f)
+    if bb is not None:
+        return bb
+    r = float(diam.max()) / 2 if n else 0.0
+    notes.append("domain = particle extent (no bounds= and no boundingBox file)")
+    return np.array([pos.min(0) - r, pos.max(0) + r]) if n else np.zeros((2, 3))
+
+
+def _periodic(f: Path, opts: dict[str, Any]) -> tuple[bool, bool, bool]:
+    """Periodic axes: ``periodic=``, else the ``boundary`` of a LAMMPS/LIGGGHTS log next to the file, else none."""
     per = opts.get("periodic")
     if per is None:
         bnd = _log(f).boundary
@@ -423,17 +452,16 @@ def _build(it: _Item, opts: dict[str, Any], items: list[_Item]) -> Snapshot:
     periodic = tuple(bool(x) for x in per)
     if len(periodic) != 3:
         raise ParameterError("periodic must be three booleans")
-    L = bounds[1] - bounds[0]
-    for ax in range(3):
-        if periodic[ax] and L[ax] > 0:
-            pos[:, ax] = bounds[0, ax] + np.mod(pos[:, ax] - bounds[0, ax], L[ax])
-    order = np.argsort(ids, kind="stable")
-    particles = Particles(ids[order], pos[order], vel[order], om[order], diam[order], mass[order], rho[order],
-                          fixed[order])
+    return (periodic[0], periodic[1], periodic[2])
+
+
+def _meta(it: _Item, mesh: Any, typ: FloatArray | None, order: NDArray[np.intp], opts: dict[str, Any],
+          notes: list[str]) -> dict[str, Any]:
+    """Types, where the time comes from, the file number, the other point arrays (``per_atom``), notes."""
     meta: dict[str, Any] = {}
     if typ is not None:
         meta["types"] = typ[order].astype(np.int64)
-    if _field_time(mesh) is None and opts.get("dt") is None and _log(f).dt is None:
+    if _field_time(mesh) is None and opts.get("dt") is None and _log(it.path).dt is None:
         meta["time_unit"] = "file number"
         notes.append("no TIME field data and no dt=: time = the number in the file name")
     if it.number is not None:
@@ -442,7 +470,4 @@ def _build(it: _Item, opts: dict[str, Any], items: list[_Item]) -> Snapshot:
     meta["per_atom"] = {k: np.asarray(mesh.point_data[k])[order] for k in mesh.point_data.keys() if k not in known}
     if notes:
         meta["notes"] = notes
-    snap = Snapshot(time=float(it.time), particles=particles, bounds=bounds, periodic=periodic,  # type: ignore[arg-type]
-                    gravity=None if opts.get("gravity") is None else np.asarray(opts["gravity"], float).reshape(3),
-                    source=str(f), format="vtk", metadata=meta)
-    return snap.validate()
+    return meta
