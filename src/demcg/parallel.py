@@ -213,27 +213,15 @@ class SnapshotSeries:
 
 
 def _as_series(obj: Any) -> SnapshotSeries | None:
-    """A :class:`SnapshotSeries` for an unstarted ``demcg.read_series(...)`` generator, else None.
-
-    The generator's arguments are read from its (not yet started) frame; it is then closed unconsumed.
-    """
-    import inspect
-
+    """A :class:`SnapshotSeries` for an unstarted :class:`demcg.readers.Series` (what ``demcg.read_series``
+    returns: it knows its path, format, times and options), else None."""
     from . import readers
 
     if isinstance(obj, SnapshotSeries):
         return obj
-    if not inspect.isgenerator(obj) or obj.gi_code is not readers.read_series.__code__:
-        return None
-    if inspect.getgeneratorstate(obj) != inspect.GEN_CREATED or obj.gi_frame is None:
-        return None
-    loc = obj.gi_frame.f_locals
-    try:
-        series = SnapshotSeries(loc["path"], loc["times"], loc["format"], **dict(loc.get("options") or {}))
-    except KeyError:  # pragma: no cover - read_series' signature changed
-        return None
-    obj.close()
-    return series
+    if isinstance(obj, readers.Series) and not obj.started:
+        return SnapshotSeries(obj.path, obj.times, obj.format, **obj.options)
+    return None
 
 
 # ----------------------------------------------------------------------------------- tasks
