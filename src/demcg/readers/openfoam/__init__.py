@@ -19,6 +19,7 @@ from typing import Any
 from ...errors import ParameterError
 from ...snapshot import Snapshot
 from .case import FoamCase, find_root
+from .check import check_mode
 from .cloud import force_check, read_raw, recover, to_snapshot
 
 __all__ = ["detect", "list_times", "read_series", "read_time", "demo_case", "force_check", "check_forces",
@@ -60,7 +61,7 @@ def looks_like_case(p: Path) -> bool:
 
 
 def _check_opts(options: dict[str, Any]) -> None:
-    unknown = set(options) - {"cloud", "nsub"}
+    unknown = set(options) - {"cloud", "nsub", "reconcile"}
     if unknown:
         raise ParameterError(f"unknown option(s) for the OpenFOAM reader: {', '.join(sorted(unknown))}")
 
@@ -72,30 +73,37 @@ def list_times(path: Path, cloud: str | None = None, **options: Any) -> list[flo
 
 
 def read_series(path: Path, times: Sequence[float], cloud: str | None = None, nsub: int | None = None,
-                **options: Any) -> Iterator[Snapshot]:
-    """One snapshot per requested time (matched to the directory names), in the order given."""
+                reconcile: str | bool | None = "auto", **options: Any) -> Iterator[Snapshot]:
+    """One snapshot per requested time (matched to the directory names), in the order given.
+
+    ``reconcile``: ``"auto"`` (default) reconciles the recovered contact forces with the written f and
+    torque when they fail the check (:mod:`.check`), ``"on"`` always, ``"off"`` never.
+    """
     _check_opts(options)
+    check_mode(reconcile)
     case = FoamCase(path, cloud)
     entries = [case.entry(t) for t in times]
     for e in entries:
-        yield to_snapshot(case, e, nsub)
+        yield to_snapshot(case, e, nsub, reconcile)
 
 
-def read_time(path: str | Path, time: float | str, cloud: str | None = None, nsub: int | None = None) -> Snapshot:
+def read_time(path: str | Path, time: float | str, cloud: str | None = None, nsub: int | None = None,
+              reconcile: str | bool | None = "auto") -> Snapshot:
     """Read one output time (a float matched to the directory names, or the directory name)."""
     case = FoamCase(path, cloud)
-    return to_snapshot(case, case.entry(time), nsub)
+    return to_snapshot(case, case.entry(time), nsub, reconcile)
 
 
 def check_forces(path: str | Path, time: float | str, cloud: str | None = None, nsub: int | None = None,
-                 half_kick: bool = True) -> dict[str, Any]:
+                 half_kick: bool = True, reconcile: str | bool | None = "off") -> dict[str, Any]:
     """Per-parcel recovered force sums (pair + wall) and OpenFOAM's ``f`` at one time.
 
-    Returns a dict: ``sum`` and ``f`` (N, 3) [N], ``rel`` = max|sum - f| / max|f|, ``torque_sum``,
-    ``torque``, ``rel_torque``, ``nsub``, ``nsub_source`` ("log", "fit", "given"), ``dt_s`` [s].
+    Returns a dict: ``sum`` and ``f`` (N, 3) [N], ``rel`` = max|sum - f| / max|f| (plain recovery),
+    ``torque_sum``, ``torque``, ``rel_torque``, ``nsub``, ``nsub_source`` ("log", "fit", "given"),
+    ``dt_s`` [s], ``meta`` (the check and, with ``reconcile`` auto/on, the reconciliation report).
     """
     case = FoamCase(path, cloud)
-    return force_check(case, case.entry(time), nsub, half_kick)
+    return force_check(case, case.entry(time), nsub, half_kick, reconcile)
 
 
 def demo_case() -> Path:

@@ -437,6 +437,21 @@ def _subset(raw: RawCloud, m: int) -> tuple[RawCloud, NDArray[np.bool_]]:
     return sub, sel
 
 
+def fit_nsub(case: FoamCase, e: TimeEntry, raw: RawCloud, model: ContactModel) -> tuple[int, float]:
+    """The nSub (1 ... NSUB_MAX) whose recovered forces reproduce the stored ``f`` best, and that error."""
+    assert raw.f is not None
+    dt = case.delta_t(e)
+    sub, sel = _subset(raw, FIT_PARCELS)
+    widx = assign_walls(case, sub.x[sub.wall_owner] + sub.wall_prel)
+    best, best_err = 1, float("inf")
+    for k in range(1, NSUB_MAX + 1):
+        s, _ = recover(sub, case, model, dt / k, wall_index=widx).per_parcel(sub)
+        err = _rel_err(s[sel], raw.f[sel])
+        if err < best_err:
+            best, best_err = k, err
+    return best, best_err
+
+
 def resolve_nsub(case: FoamCase, e: TimeEntry, raw: RawCloud, model: ContactModel, nsub: int | None
                  ) -> tuple[int, str]:
     """nSub of the step that ended at ``e``: given, from the log, or fitted to OpenFOAM's ``f``."""
@@ -449,43 +464,51 @@ def resolve_nsub(case: FoamCase, e: TimeEntry, raw: RawCloud, model: ContactMode
         return n, "log"
     if raw.f is None or raw.pair_owner.size + raw.wall_owner.size == 0:
         return 1, "default"
-    dt = case.delta_t(e)
-    sub, sel = _subset(raw, FIT_PARCELS)
-    widx = assign_walls(case, sub.x[sub.wall_owner] + sub.wall_prel)
-    best, best_err = 1, float("inf")
-    for k in range(1, NSUB_MAX + 1):
-        s, _ = recover(sub, case, model, dt / k, wall_index=widx).per_parcel(sub)
-        err = _rel_err(s[sel], raw.f[sel])
-        if err < best_err:
-            best, best_err = k, err
+    best, best_err = fit_nsub(case, e, raw, model)
     warnings.warn(f"{case.root}: no solver log covers time {e.name}; nSub = {best} fitted to the stored f "
                   f"(max relative deviation {best_err:.1e})", stacklevel=3)
     return best, "fit"
 
 
-def force_check(case: FoamCase, e: TimeEntry, nsub: int | None = None, half_kick: bool = True
-                ) -> dict[str, Any]:
+def force_check(case: FoamCase, e: TimeEntry, nsub: int | None = None, half_kick: bool = True,
+                reconcile: str | bool | None = "off") -> dict[str, Any]:
     """Recovered per-parcel force sums vs OpenFOAM's own ``f`` at one time.
 
     Returns a dict with ``sum`` (N, 3), ``f`` (N, 3), ``rel`` = max|sum - f| / max|f|, ``nsub``,
-    ``nsub_source`` and ``dt_s``.
+    ``nsub_source``, ``dt_s`` and ``meta`` (the ``force_*`` metadata of :mod:`.check`; with ``reconcile``
+    auto/on it includes the reconciliation's report, and ``sum``/``torque_sum`` are then the reconciled
+    sums).
     """
+    from .check import check_and_reconcile, check_mode
+
+    mode = check_mode(reconcile)
     raw = read_raw(case, e)
     model = contact_model(case.cloud_properties, case.wall_patches, case.root / "constant" / f"{case.cloud}Properties")
     n, src = resolve_nsub(case, e, raw, model, nsub)
     dt_s = case.delta_t(e) / n
     rec = recover(raw, case, model, dt_s, half_kick=half_kick)
-    s, tq = rec.per_parcel(raw)
     if raw.f is None:
         raise InputError(raw.source / "f", "file is missing; cannot check the forces")
-    return {"time": case.exact_time(e), "name": e.name, "sum": s, "f": raw.f, "torque_sum": tq,
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the caller prints the check itself
+        rec2, meta = check_and_reconcile(case, e, raw, rec, model, dt_s, (n, src), mode,
+                                         lambda: fit_nsub(case, e, raw, model))
+    s, tq = rec.per_parcel(raw)
+    s2, tq2 = rec2.per_parcel(raw)
+    return {"time": case.exact_time(e), "name": e.name, "sum": s2, "f": raw.f, "torque_sum": tq2,
             "torque": raw.torque, "rel": _rel_err(s, raw.f),
             "rel_torque": _rel_err(tq, raw.torque) if raw.torque is not None else None,
-            "nsub": n, "nsub_source": src, "dt_s": dt_s, "n": raw.n}
+            "nsub": n, "nsub_source": src, "dt_s": dt_s, "n": raw.n, "meta": meta,
+            "n_off_1e-8": int(np.sum(np.abs(s - raw.f).max(axis=1) > 1e-8 * np.abs(raw.f).max())),
+            "n_off_1e-3": int(np.sum(np.abs(s - raw.f).max(axis=1) > 1e-3 * np.abs(raw.f).max()))}
 
 
-def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None) -> Snapshot:
-    """Build the snapshot of one output time."""
+def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None, reconcile: str | bool | None = "auto"
+                ) -> Snapshot:
+    """Build the snapshot of one output time; ``reconcile`` (auto, on, off): see :mod:`.check`."""
+    from .check import check_and_reconcile, check_mode
+
+    mode = check_mode(reconcile)
     raw = read_raw(case, e)
     if raw.n and np.any(raw.n_particle != 1.0):
         raise InputError(raw.source / "nParticle",
@@ -502,6 +525,9 @@ def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None) -> Snapsh
         n, src = resolve_nsub(case, e, raw, model, nsub)
         dt_s = case.delta_t(e) / n
         rec = recover(raw, case, model, dt_s)
+        rec, fmeta = check_and_reconcile(case, e, raw, rec, model, dt_s, (n, src), mode,
+                                         lambda: fit_nsub(case, e, raw, model))
+        meta.update(fmeta)
         meta.update(model.as_metadata())
         meta.update({"nSub": n, "nSub_source": src, "dt_s": dt_s})
         a, b = raw.pair_owner, raw.pair_other
@@ -522,6 +548,10 @@ def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None) -> Snapsh
         walls = Walls(w, rec.wall_force, point, -raw.wall_prel, rec.wall_index)
     else:
         contacts, walls = Contacts.empty(), Walls.empty()
+        if raw.f is not None and np.any(raw.f != 0):
+            from .check import no_records
+
+            meta.update(no_records(case, e, raw, mode))
         if case.nsub_from_log(e) is not None:
             meta["nSub"] = case.nsub_from_log(e)
     om = raw.L / np.where(m > 0, 0.1 * m * raw.d**2, 1.0)[:, None]

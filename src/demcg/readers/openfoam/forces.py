@@ -223,6 +223,97 @@ def pair_force(r_ab: FloatArray, dA: FloatArray, dB: FloatArray, mA: FloatArray,
     return fN + fT, torque, delta
 
 
+def skew(v: FloatArray) -> FloatArray:
+    """(M, 3, 3) matrices ``S`` with ``S @ F = v x F``."""
+    S = np.zeros(v.shape[:1] + (3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -v[:, 2], v[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = v[:, 2], -v[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -v[:, 1], v[:, 0]
+    return S
+
+
+@dataclass
+class PairState:
+    """Everything of a pair contact but the branch vector, for :func:`pair_force_jacobian`.
+
+    Diameters are the effective ones [m]; ``U_ab`` [m/s] and ``w = r_A omega_A + r_B omega_B`` [m/s]
+    are the half-step values; ``t_slide`` is the unit direction of the sliding force (records with
+    ``xi == 0``), frozen at the written positions; ``xi`` the stored spring [m].
+    """
+
+    dA: FloatArray
+    dB: FloatArray
+    mA: FloatArray
+    mB: FloatArray
+    U_ab: FloatArray
+    w: FloatArray
+    xi: FloatArray
+    t_slide: FloatArray
+
+
+def pair_force_jacobian(r_ab: FloatArray, s: PairState, c: PairCoeffs, delta_floor: FloatArray
+                        ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """OpenFOAM's pair force as a smooth function of the branch vector, with its derivatives.
+
+    Returns ``F`` (force on A), ``tA``, ``tB`` (torques on A and B) and ``dF/dr``, ``dtA/dr``, ``dtB/dr``
+    ((M, 3, 3)). Equal to :func:`pair_force` at the written state except that the direction of a sliding
+    force is ``s.t_slide`` (it is ill-conditioned in the positions when the slip is small) and that below
+    ``delta_floor`` [m] the normal force is continued linearly in the overlap (so that a contact whose
+    written overlap came out <= 0 can still be switched on).
+    """
+    rho = np.linalg.norm(r_ab, axis=1)
+    n = r_ab / rho[:, None]
+    eye = np.broadcast_to(np.eye(3), (r_ab.shape[0], 3, 3))
+    Pn = (eye - n[:, :, None] * n[:, None, :]) / rho[:, None, None]  # dn/dr
+    R = 0.5 * s.dA * s.dB / (s.dA + s.dB)
+    M = s.mA * s.mB / (s.mA + s.mB)
+    kN = (4.0 / 3.0) * np.sqrt(R) * c.Estar
+    delta = 0.5 * (s.dA + s.dB) - rho
+    de = np.maximum(delta, delta_floor)
+    un = np.einsum("ij,ij->i", s.U_ab, n)
+    dun = np.einsum("ij,ijk->ik", s.U_ab, Pn)  # d(U.n)/dr
+    eta = c.alpha * np.sqrt(M * kN) * de**0.25
+    fn = kN * de**c.b - eta * un
+    dfn_dd = c.b * kN * de ** (c.b - 1.0) - 0.25 * eta / de * un
+    fn = fn + np.where(delta < delta_floor, dfn_dd * (delta - de), 0.0)
+    if c.cohesion != 0.0:
+        ra, rb = 0.5 * s.dA, 0.5 * s.dB
+
+        def area(q: FloatArray) -> FloatArray:
+            return np.pi / 4.0 / q**2 * (-q + ra - rb) * (-q - ra + rb) * (-q + ra + rb) * (q + ra + rb)
+
+        h = 1e-6 * rho
+        fn = fn - c.cohesion * area(rho)
+        dfn_dd = dfn_dd + c.cohesion * (area(rho + h) - area(rho - h)) / (2 * h)  # d/d delta = -d/d rho
+    dfn = -dfn_dd[:, None] * n - eta[:, None] * dun  # d fn / dr
+    F = fn[:, None] * n
+    dF = n[:, :, None] * dfn[:, None, :] + fn[:, None, None] * Pn
+    xim = np.linalg.norm(s.xi, axis=1)
+    slid = xim == 0.0
+    stick = (xim > VSMALL) & ~slid
+    # sticking: -kT xi - eta Uslip, Uslip = U_ab - un n - w x n
+    kT = 8.0 * np.sqrt(R * de) * c.Gstar
+    uslip = s.U_ab - un[:, None] * n - np.cross(s.w, n)
+    duslip = -(n[:, :, None] * dun[:, None, :]) - un[:, None, None] * Pn - np.einsum("ijk,ikl->ijl", skew(s.w), Pn)
+    ddn = -n  # d delta / dr
+    FT_st = -kT[:, None] * s.xi - eta[:, None] * uslip
+    dFT_st = (-(0.5 * kT / de)[:, None, None] * s.xi[:, :, None] * ddn[:, None, :]
+              - (0.25 * eta / de)[:, None, None] * uslip[:, :, None] * ddn[:, None, :]
+              - eta[:, None, None] * duslip)
+    FT_sl = -(c.mu * np.abs(fn))[:, None] * s.t_slide
+    dFT_sl = -(c.mu * np.sign(fn))[:, None, None] * s.t_slide[:, :, None] * dfn[:, None, :]
+    FT = np.where(stick[:, None], FT_st, np.where(slid[:, None], FT_sl, 0.0))
+    dFT = np.where(stick[:, None, None], dFT_st, np.where(slid[:, None, None], dFT_sl, 0.0))
+    F = F + FT
+    dF = dF + dFT
+    Sn, SF = skew(n), skew(F)
+    dcross = np.einsum("ijk,ikl->ijl", Sn, dF) - np.einsum("ijk,ikl->ijl", SF, Pn)  # d(n x F)/dr
+    rA, rB = 0.5 * s.dA, 0.5 * s.dB
+    nxF = np.cross(n, F)
+    return (F, -rA[:, None] * nxF, -rB[:, None] * nxF, dF, -rA[:, None, None] * dcross,
+            -rB[:, None, None] * dcross)
+
+
 def wall_force(prel: FloatArray, d: FloatArray, m: FloatArray, U: FloatArray, om: FloatArray,
                xi: FloatArray, Uwall: FloatArray, Estar: FloatArray, Gstar: FloatArray, alpha: FloatArray,
                b: FloatArray, mu: FloatArray, cohesion: FloatArray, d_eff: FloatArray | None = None
