@@ -66,6 +66,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``demcg`` script; returns the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
+    import warnings
+
+    # a warning is one line on stderr ("warning: ..."), as errors are
+    warnings.showwarning = lambda message, *a, **k: typer.echo(f"warning: {message}", err=True)
     try:
         with interrupt.handling_sigint():
             rc = app(args=args, standalone_mode=False)

@@ -20,6 +20,7 @@ import typer
 from .. import readers
 from ..errors import ParameterError
 from ..snapshot import Snapshot
+from .info import RECONCILE_HELP, reader_options
 
 AXES = ("x", "y", "z")
 KERNELS = ("heaviside", "gaussian", "gauss", "lucy", "linear")
@@ -175,7 +176,7 @@ def _peek(series: Iterator[Snapshot], case: Path) -> tuple[Snapshot, Iterator[Sn
 
 @contextlib.contextmanager
 def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
-               series: Iterator[Snapshot]) -> Iterator[tuple[Any, Any]]:
+               series: Iterator[Snapshot], options: dict[str, Any] | None = None) -> Iterator[tuple[Any, Any]]:
     """``--scheduler``: a Dask client for the whole command and a series the workers can read."""
     from ..parallel import SnapshotSeries, check_scheduler, is_serial, open_scheduler
 
@@ -184,7 +185,7 @@ def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
         yield None, series
         return
     with open_scheduler(scheduler) as client:
-        yield client, SnapshotSeries(case, times, first=first)
+        yield client, SnapshotSeries(case, times, first=first, **(options or {}))
 
 
 def _time_label(t: float) -> str:
@@ -308,6 +309,7 @@ def fields_command(
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
     time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
+    reconcile: str | None = typer.Option(None, "--reconcile", help=RECONCILE_HELP),
 ) -> None:
     """Coarse-grain a DEM case into VTK fields: one file per time plus a .pvd, or one time average.
 
@@ -340,7 +342,8 @@ def fields_command(
         raise InputError(mesh, "no such mesh file")
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)  # validate options early
 
-    first, series = _peek(readers.read_series(case, times), case)
+    ropts = reader_options(case, reconcile)
+    first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if counts is not None:
         target = uniform_grid(first, lo, hi, counts, avg_axes)
@@ -350,7 +353,7 @@ def fields_command(
         target = openfoam_mesh(case)
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
-    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+    with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
         if time_smooth is not None:
             _smoothed_output(series, target, kern, output, quiet, kw, time_smooth, smooth_every,
                              _smoothing_times(case, times, smooth_every))
@@ -489,6 +492,7 @@ def profile_command(
                                      "standard-error band), or with --time-smooth a time x position map."),
     plot_field: str = typer.Option("u_x", "--plot-field", help="The CSV column --plot draws, e.g. u_x, rho, p, "
                                    "sigma_yy."),
+    reconcile: str | None = typer.Option(None, "--reconcile", help=RECONCILE_HELP),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
 
@@ -510,7 +514,8 @@ def profile_command(
         parse_width(width)
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)
 
-    first, series = _peek(readers.read_series(case, times), case)
+    ropts = reader_options(case, reconcile)
+    first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if first.dim == 2 and first.empty_axis == ax:
         raise ParameterError(f"--axis {AXES[ax]} is the empty axis of this 2-D case")
@@ -526,7 +531,7 @@ def profile_command(
     if time_smooth is not None:
         from ..writers.csv import write_series
 
-        with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+        with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
             outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
                                _smoothing_times(case, times, smooth_every), quiet)
         drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
@@ -540,7 +545,7 @@ def profile_command(
                                   units=drawn[0][2], title=f"Gaussian in time, width {time_smooth:g} s")
             _echo(f"wrote {png}", quiet)
         return
-    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+    with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
         if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
             f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)
         else:

@@ -19,9 +19,27 @@ def _fmt_times(times: list[float]) -> str:
     return ", ".join(f"{t:g}" for t in times)
 
 
+RECONCILE_HELP = ("OpenFOAM: reconcile the recovered contact forces with the written f and torque: auto "
+                  "(default: when they fail the check), on, off.")
+
+
+def reader_options(path: Path, reconcile: str | None) -> dict[str, Any]:
+    """The reader options of ``--reconcile``: passed for OpenFOAM cases, refused for the other formats."""
+    from ..readers import detect_format
+
+    if detect_format(path) == "openfoam":
+        from ..readers.openfoam.check import check_mode
+
+        return {"reconcile": check_mode(reconcile)}
+    if reconcile is not None:
+        raise ParameterError("--reconcile applies to OpenFOAM cases only (the other formats write the forces)")
+    return {}
+
+
 def gather(path: Path, time: str = "latest", cloud: str | None = None, check_forces: bool = False,
-           nsub: int | None = None) -> dict[str, Any]:
-    """The facts ``demcg info`` prints, as a JSON-serialisable dict."""
+           nsub: int | None = None, reconcile: str | None = None) -> dict[str, Any]:
+    """The facts ``demcg info`` prints, as a JSON-serialisable dict (``reconcile``: None reads the forces
+    without reconciling them; with ``check_forces`` the reconciliation is then reported too)."""
     from ..readers import _module, detect_format, select_times
 
     fmt = detect_format(path)
@@ -29,8 +47,8 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
     opts: dict[str, Any] = {}
     if fmt == "openfoam":
         opts["cloud"] = cloud
-    elif cloud is not None or nsub is not None:
-        raise ParameterError("--cloud and --nsub apply to OpenFOAM cases only")
+    elif cloud is not None or nsub is not None or reconcile is not None:
+        raise ParameterError("--cloud, --nsub and --reconcile apply to OpenFOAM cases only")
     times = list(mod.list_times(path, **opts))
     sel = select_times(times, time, path)
     info: dict[str, Any] = {"path": str(path), "format": fmt, "times": times}
@@ -39,6 +57,7 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
 
         info["cloud"] = FoamCase(path, cloud).cloud
         opts["nsub"] = nsub
+        opts["reconcile"] = "off" if reconcile is None or check_forces else reconcile
     per_time = []
     for snap in mod.read_series(path, sel, **opts):
         s = snap.summary()
@@ -59,10 +78,14 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
 
         checks = []
         for t in sel:
-            r = chk(path, t, cloud=cloud, nsub=nsub)
-            checks.append({"time": r["time"], "name": r["name"], "max_rel_force_error": r["rel"],
-                           "max_rel_torque_error": r["rel_torque"], "nsub": r["nsub"],
-                           "nsub_source": r["nsub_source"], "dt_s": r["dt_s"]})
+            r = chk(path, t, cloud=cloud, nsub=nsub, reconcile=reconcile or "off")
+            meta = r["meta"]
+            row = {"time": r["time"], "name": r["name"], "max_rel_force_error": r["rel"],
+                   "max_rel_torque_error": r["rel_torque"], "nsub": r["nsub"], "nsub_source": r["nsub_source"],
+                   "dt_s": r["dt_s"], "parcels": r["n"], "parcels_off_1e-8": r["n_off_1e-8"],
+                   "parcels_off_1e-3": r["n_off_1e-3"]}
+            row.update({k: v for k, v in meta.items() if k.startswith("force_")})
+            checks.append(row)
         info["check_forces"] = checks
     return info
 
@@ -100,13 +123,30 @@ def _print(info: dict[str, Any]) -> None:
     con.print(tab)
     if "check_forces" in info:
         ct = Table(title="recovered contact forces vs OpenFOAM f: max|sum - f| / max|f|", min_width=60)
-        for col in ("time [s]", "force", "torque", "nSub", "dt_s [s]"):
+        cols = ["time [s]", "force", "torque", "parcels off > 1e-3", "digits", "nSub", "dt_s [s]"]
+        rec = any(r.get("force_reconciled") == "yes" for r in info["check_forces"])
+        if rec:
+            cols += ["reconciled: force", "torque", "force change max", "rms", "undetermined"]
+        for col in cols:
             ct.add_column(escape(col), justify="right")
         for r in info["check_forces"]:
-            ct.add_row(f"{r['time']:.10g}", f"{r['max_rel_force_error']:.2e}",
-                       "-" if r["max_rel_torque_error"] is None else f"{r['max_rel_torque_error']:.2e}",
-                       f"{r['nsub']} ({r['nsub_source']})", f"{r['dt_s']:.6g}")
+            cells = [f"{r['time']:.10g}", f"{r['max_rel_force_error']:.2e}",
+                     "-" if r["max_rel_torque_error"] is None else f"{r['max_rel_torque_error']:.2e}",
+                     f"{r['parcels_off_1e-3']} of {r['parcels']}", str(r.get("force_check_precision", "-")),
+                     f"{r['nsub']} ({r['nsub_source']})", f"{r['dt_s']:.6g}"]
+            if rec and r.get("force_reconciled") == "yes":
+                cells += [f"{r['force_reconcile_check_force']:.2e}", f"{r['force_reconcile_check_torque']:.2e}",
+                          f"{r['force_reconcile_force_change_max']:.2e}", f"{r['force_reconcile_force_change_rms']:.2e}",
+                          f"{r['force_reconcile_undetermined_at_least']} of {r['force_reconcile_force_unknowns']}"]
+            elif rec:
+                cells += ["-"] * 5
+            ct.add_row(*cells)
         con.print(ct)
+        for r in info["check_forces"]:
+            status = str(r.get("force_check", ""))
+            if status.startswith("failed"):
+                typer.echo(f"warning: t = {r['name']}: recovered forces differ from the written f by "
+                           f"{r['max_rel_force_error']:.2e} of max|f| ({status[len('failed: '):]})", err=True)
 
 
 def info(
@@ -116,10 +156,12 @@ def info(
     check_forces: bool = typer.Option(False, "--check-forces",
                                       help="OpenFOAM: compare the recovered contact forces with the stored f."),
     nsub: int | None = typer.Option(None, "--nsub", help="OpenFOAM: collision sub-cycles (default: from the log)."),
+    reconcile: str | None = typer.Option(None, "--reconcile", help=RECONCILE_HELP + " With --check-forces the "
+                                         "table shows the reconciled sums; without it info does not reconcile."),
     as_json: bool = typer.Option(False, "--json", help="Print machine-readable JSON."),
 ) -> None:
     """Show what a DEM output holds: format, times, counts, diameters, domain, periodicity, 2-D/3-D."""
-    data = gather(path, time, cloud, check_forces, nsub)
+    data = gather(path, time, cloud, check_forces, nsub, reconcile)
     if as_json:
         typer.echo(json.dumps(data, indent=2))
     else:

@@ -16,6 +16,7 @@ import numpy as np
 import typer
 
 from ..errors import ParameterError
+from .info import RECONCILE_HELP, reader_options
 
 AXES = ("x", "y", "z")
 _WIDTH_HELP = ("Gaussian standard deviation (or Lucy/linear radius) in metres, or in mean particle "
@@ -46,6 +47,7 @@ def rheology_command(
     rho_p: float | None = typer.Option(None, "--rho-p", help="Particle density for I (default: rho/phi)."),
     contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    reconcile: str | None = typer.Option(None, "--reconcile", help=RECONCILE_HELP),
 ) -> None:
     """Time-averaged depth profile with shear rate, inertial number and friction, as CSV for ``demcg fit mui``.
 
@@ -62,7 +64,7 @@ def rheology_command(
         raise ParameterError(f"--mu must be tau or the --shear component ({shear}), got {mu_from!r}")
     if bins is not None and bins <= 0:
         raise ParameterError(f"--bins must be positive, got {bins}")
-    it = iter(readers.read_series(case, times))
+    it = iter(readers.read_series(case, times, **reader_options(case, reconcile)))
     first = next(it, None)
     if first is None:
         raise ParameterError(f"{case}: no snapshots for --times {times}")
@@ -192,6 +194,7 @@ def write_openfoam_command(
     sign: str = typer.Option("tension", "--sign", help="Stress sign: tension (Cauchy) or compression."),
     contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    reconcile: str | None = typer.Option(None, "--reconcile", help=RECONCILE_HELP),
 ) -> None:
     """Coarse-grain on the case's own mesh and write vol*Fields (rho.cg, U.cg, p.cg, sigma.cg, ...) into
     its time directories (one per snapshot, or one time average)."""
@@ -205,7 +208,7 @@ def write_openfoam_command(
     check_sign(sign)
     names = list(check_names(fields))
     mesh = OpenFOAMMesh(case)
-    it = iter(readers.read_series(case, times))
+    it = iter(readers.read_series(case, times, **reader_options(case, reconcile)))
     first = next(it, None)
     if first is None:
         raise ParameterError(f"{case}: no snapshots for --times {times}")
