@@ -38,11 +38,11 @@ def check_mode(reconcile: str | bool | None) -> str:
     return m
 
 
-def rel_error(s: np.ndarray, f: np.ndarray | None) -> float | None:
-    """max|s - f| / max|f| (None without ``f``)."""
+def rel_error(s: np.ndarray, f: np.ndarray | None, floor: float = 0.0) -> float | None:
+    """max|s - f| / max(max|f|, floor) (None without ``f``)."""
     if f is None:
         return None
-    scale = float(np.abs(f).max()) if f.size else 0.0
+    scale = max(float(np.abs(f).max()) if f.size else 0.0, floor)
     if scale == 0.0:
         return 0.0 if not s.size or float(np.abs(s).max()) == 0.0 else float("inf")
     return float(np.abs(s - f).max() / scale)
@@ -117,7 +117,12 @@ def check_and_reconcile(case: FoamCase, e: TimeEntry, raw: RawCloud, rec: Recove
         meta.update(force_check="not possible: no f file", force_reconciled="no")
         return rec, meta
     s, t = rec.per_parcel(raw)
-    rel_f, rel_t = float(rel_error(s, raw.f) or 0.0), rel_error(t, raw.torque)
+    # errors relative to max|f|, or to the largest parcel weight when all contact forces are smaller
+    # (before the first real contact f is round-off, ~1e-17 N, and so is its relative error's scale)
+    wmax = float(raw.mass.max(initial=0.0)) * float(np.linalg.norm(case.gravity)) if case.gravity is not None else 0.0
+    rmax = 0.5 * float(raw.d.max(initial=0.0))
+    rel_f = float(rel_error(s, raw.f, wmax) or 0.0)
+    rel_t = rel_error(t, raw.torque, wmax * rmax)
     digits, cd = precision(case, raw)
     meta.update(force_check_force=rel_f, force_check_precision=digits)
     if rel_t is not None:
