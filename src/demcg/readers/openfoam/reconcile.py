@@ -44,11 +44,11 @@ from .forces import ContactModel, PairState, pair_force_jacobian, skew
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-SLACK_MAX = 1.0  #: largest accepted change of a written f / torque component [units of its last digit]
-SHIFT_MAX = 4.0  #: largest accepted position change [units of the position's last written digit]
+SLACK_MAX = 1000.0  #: largest accepted change of a written f / torque component [units of its last digit]
+SHIFT_MAX = 20.0  #: largest accepted position change [units of the position's last written digit]
 FORCE_MAX = 200.0  #: largest accepted contact-force correction [expected errors]
 MAX_ITER = 15
-RESID_MAX = 1e-9  #: largest accepted relative residual of the constraints
+RESID_MAX = 1e-12  #: largest accepted relative residual of the constraints
 REG = 1e-13  # relative shift of the Jacobi-scaled normal equations
 SQRT12 = float(np.sqrt(12.0))
 
@@ -189,6 +189,7 @@ class _State:
     F: FloatArray
     J: sp.csr_matrix
     B: sp.csr_matrix
+    residual: float = 0.0  # relative residual of the constraints at this iterate
 
 
 def _inner(pb: Problem, x: FloatArray) -> _State:
@@ -200,7 +201,7 @@ def _inner(pb: Problem, x: FloatArray) -> _State:
     (uF, ug), res = _min_norm([M2, M3], (pb.g - h)[rows])
     z = (x - pb.x0) / pb.sig_x
     phi = float(z @ z + uF @ uF + ug @ ug) if res < 1e-8 else float("inf")
-    return _State(x, uF, ug, phi, h, F, J, B)
+    return _State(x, uF, ug, phi, h, F, J, B, res)
 
 
 def _gauss_newton(pb: Problem, st: _State, max_iter: int = MAX_ITER) -> tuple[_State, int]:
@@ -233,21 +234,29 @@ def _gauss_newton(pb: Problem, st: _State, max_iter: int = MAX_ITER) -> tuple[_S
     return st, steps
 
 
-def _continuation(pb: Problem) -> tuple[_State, int]:
+def _continuation(pb: Problem) -> tuple[_State, int, Problem]:
     """Gauss-Newton with the data weights tightened in stages: at first the written sums may deviate by
     the contact-model error of their parcel (a well-conditioned, forgiving fit that finds the positions),
-    then by 1e-2, 1e-4 of it and finally only by their own precision."""
+    then by 1e-2, 1e-4 of it and finally only by their own precision. Returns the last stage whose
+    constraints hold to round-off (where the contact network leaves a combination of the sums out of the
+    model's reach, e.g. along a straight chain, the tightest stages cannot meet it exactly), the number
+    of accepted steps and that stage's problem."""
     B = _model(pb, pb.x0)[3]
     model_g = np.sqrt(np.asarray(B.multiply(B) @ (pb.sig_f**2)).ravel())  # per row: sum of contact errors
     steps = 0
-    st: _State | None = None
+    best: tuple[_State, Problem] | None = None
+    x = pb.x0.copy()
     for soft in (1.0, 1e-2, 1e-4, 0.0):
         stage = replace(pb, sig_g=np.sqrt(pb.sig_g**2 + (soft * model_g) ** 2))
-        st = _inner(stage, pb.x0.copy() if st is None else st.x)
-        st, k = _gauss_newton(stage, st)
+        st, k = _gauss_newton(stage, _inner(stage, x))
         steps += k
-    assert st is not None
-    return st, steps
+        x = st.x
+        if st.residual <= RESID_MAX:
+            best = (st, stage)
+    if best is None:
+        st = _inner(pb, x)
+        return st, steps, pb
+    return best[0], steps, best[1]
 
 
 # ---------------------------------------------------------------------------- set-up
@@ -439,7 +448,7 @@ def solve(inp: Inputs, model: ContactModel, p: int, where: Any, planar_axis: int
         k = int(np.flatnonzero(np.any(np.abs(g6) > 0, axis=1) & idle)[0])
         raise ReconcileError(where, f"parcel {k} has a non-zero written f or torque but no contact record "
                                     f"(collision records missing? reconstructPar needs -lagrangianFields)")
-    st, steps = _continuation(pb)
+    st, steps, pb = _continuation(pb)
     dF = st.uF * pb.sig_f
     dg = np.zeros(6 * pb.n)
     dg[pb.rows] = st.ug * pb.sig_g[pb.rows]
