@@ -26,6 +26,8 @@ from .options import (
     mode_option,
     output_option,
     quiet_option,
+    reader_options,
+    reconcile_option,
     sign_option,
     times_option,
     width_option,
@@ -208,7 +210,7 @@ def _peek(series: Iterator[Snapshot], case: Path) -> tuple[Snapshot, Iterator[Sn
 
 @contextlib.contextmanager
 def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
-               series: Iterator[Snapshot]) -> Iterator[tuple[Any, Any]]:
+               series: Iterator[Snapshot], options: dict[str, Any] | None = None) -> Iterator[tuple[Any, Any]]:
     """``--scheduler``: a Dask client for the whole command and a series the workers can read."""
     from ..parallel import SnapshotSeries, check_scheduler, is_serial, open_scheduler
 
@@ -217,7 +219,7 @@ def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
         yield None, series
         return
     with open_scheduler(scheduler) as client:
-        yield client, SnapshotSeries(case, times, first=first)
+        yield client, SnapshotSeries(case, times, first=first, **(options or {}))
 
 
 def _time_label(t: float) -> str:
@@ -337,6 +339,7 @@ def fields_command(
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
     time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
+    reconcile: str | None = reconcile_option(),
 ) -> None:
     """Coarse-grain a DEM case into VTK fields: one file per time plus a .pvd, or one time average.
 
@@ -372,7 +375,8 @@ def fields_command(
         raise InputError(mesh, "no such mesh file")
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)  # validate options early
 
-    first, series = _peek(readers.read_series(case, times), case)
+    ropts = reader_options(case, reconcile)
+    first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if counts is not None:
         target = uniform_grid(first, lo, hi, counts, avg_axes)
@@ -382,7 +386,7 @@ def fields_command(
         target = openfoam_mesh(case)
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
-    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+    with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
         if time_smooth is not None:
             _smoothed_output(series, target, kern, output, quiet, kw, time_smooth, smooth_every,
                              _smoothing_times(case, times, smooth_every))
@@ -536,6 +540,7 @@ def profile_command(
                                      "standard-error band), or with --time-smooth a time x position map."),
     plot_field: str = typer.Option("u_x", "--plot-field", help="The CSV column --plot draws, e.g. u_x, rho, p, "
                                    "sigma_yy."),
+    reconcile: str | None = reconcile_option(),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
 
@@ -564,7 +569,8 @@ def profile_command(
         check_target(plot)
     check_target(output)
 
-    first, series = _peek(readers.read_series(case, times), case)
+    ropts = reader_options(case, reconcile)
+    first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if first.dim == 2 and first.empty_axis == ax:
         raise ParameterError(f"--axis {AXES[ax]} is the empty axis of this 2-D case")
@@ -580,7 +586,7 @@ def profile_command(
     if time_smooth is not None:
         from ..writers.csv import write_series
 
-        with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+        with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
             outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
                                _smoothing_times(case, times, smooth_every), quiet)
         drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
@@ -594,7 +600,7 @@ def profile_command(
                                   units=drawn[0][2], title=f"Gaussian in time, width {time_smooth:g} s")
             _echo(f"wrote {png}", quiet)
         return
-    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+    with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
         if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
             f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)
         else:

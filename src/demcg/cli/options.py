@@ -5,10 +5,12 @@ from __future__ import annotations
 import functools
 import inspect
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
 
+from ..errors import ParameterError
 from ..writers.atomic import allow_overwrite
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -92,3 +94,25 @@ def quiet_option() -> Any:
 
 def json_option() -> Any:
     return typer.Option(False, "--json", help=JSON_HELP)
+
+
+RECONCILE_HELP = ("OpenFOAM: reconcile the recovered contact forces with the written f and torque: auto "
+                  "(default: when they fail the check), on, off.")
+
+
+def reader_options(path: Path, reconcile: str | None) -> dict[str, Any]:
+    """The reader options of ``--reconcile``: passed for OpenFOAM cases, refused for the other formats."""
+    from ..readers import detect_format
+
+    if detect_format(path) == "openfoam":
+        from ..readers.openfoam.check import check_mode
+
+        return {"reconcile": check_mode(reconcile)}
+    if reconcile is not None:
+        raise ParameterError("--reconcile applies to OpenFOAM cases only (the other formats write the forces)")
+    return {}
+
+
+def reconcile_option() -> Any:
+    """``--reconcile auto|on|off`` (OpenFOAM cases; refused for the other formats by :func:`reader_options`)."""
+    return typer.Option(None, "--reconcile", help=RECONCILE_HELP)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import typer
 
@@ -24,14 +24,13 @@ from .options import (
     mode_option,
     output_option,
     quiet_option,
+    reader_options,
+    reconcile_option,
     sign_option,
     times_option,
     width_option,
     writes_outputs,
 )
-
-if TYPE_CHECKING:
-    pass
 
 AXES = ("x", "y", "z")
 
@@ -59,6 +58,7 @@ def rheology_command(
     rho_p: float | None = typer.Option(None, "--rho-p", help="Particle density for I (default: rho/phi)."),
     contacts: str = contacts_option(),
     quiet: bool = quiet_option(),
+    reconcile: str | None = reconcile_option(),
 ) -> None:
     """Time-averaged depth profile with shear rate, inertial number and friction, as CSV for ``demcg fit mui``.
 
@@ -75,7 +75,7 @@ def rheology_command(
         raise ParameterError(f"--mu must be tau or the --shear component ({shear}), got {mu_from!r}")
     if bins is not None and bins <= 0:
         raise ParameterError(f"--bins must be positive, got {bins}")
-    it = iter(readers.read_series(case, times))
+    it = iter(readers.read_series(case, times, **reader_options(case, reconcile)))
     first = next(it, None)
     if first is None:
         raise ParameterError(f"{case}: no snapshots for --times {times}")
@@ -207,6 +207,7 @@ def write_openfoam_command(
     sign: str = sign_option(),
     contacts: str = contacts_option(),
     quiet: bool = quiet_option(),
+    reconcile: str | None = reconcile_option(),
 ) -> None:
     """Coarse-grain on the case's own mesh and write vol*Fields (rho.cg, U.cg, p.cg, sigma.cg, ...) into
     its time directories (one per snapshot, or one time average)."""
@@ -220,7 +221,7 @@ def write_openfoam_command(
     check_sign(sign)
     names = list(check_names(fields))
     mesh = OpenFOAMMesh(case)
-    it = iter(readers.read_series(case, times))
+    it = iter(readers.read_series(case, times, **reader_options(case, reconcile)))
     first = next(it, None)
     if first is None:
         raise ParameterError(f"{case}: no snapshots for --times {times}")
