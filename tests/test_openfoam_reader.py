@@ -165,10 +165,10 @@ def test_errors_one_line(tmp_path: Path) -> None:
     with pytest.raises(InputError, match=r"/U: has 623 entries but the other cloud files have 624"):
         readers.read(case, time=2.0)
     shutil.copy(SILO / "2" / CLOUD / "U", cdir / "U")
-    # binary format
+    # a header that says binary over an ASCII body: the byte count cannot match
     txt = (cdir / "f").read_text()
     (cdir / "f").write_text(txt.replace("format      ascii;", "format      binary;"))
-    with pytest.raises(InputError, match=r"/f: format binary is not supported"):
+    with pytest.raises(InputError, match=r"/f: the binary list of 624 entries .* does not end with '\)'"):
         readers.read(case, time=2.0)
     shutil.copy(SILO / "2" / CLOUD / "f", cdir / "f")
     # a collision record naming a parcel that does not exist: remove parcel origId 17 from all files

@@ -15,7 +15,8 @@ mu = 0.5), E = 5e6 Pa, nu = 0.3, alpha = 0.3, collisionResolutionSteps 8. With d
 solver uses 1-3 collision sub-cycles per step while the spheres fall, so the sub-cycle count that the
 force recovery reads from the solver log is exercised too.
 
-Output: ``writeFormat ascii``, ``writePrecision 15``, positions written (``InfoSwitches {
+Output: ``writeFormat ascii`` (``binary`` with ``--binary``; ``writeCompression on`` with ``--compress``),
+``writePrecision 15``, positions written (``InfoSwitches {
 writeLagrangianPositions 1; }``), written times 0.04, 0.08, ..., 0.2 s (``END_TIME`` / ``WRITE_INTERVAL``).
 
 Run it (Debian's openfoam package; sourcing etc/bashrc is not needed and does not work)::
@@ -66,6 +67,8 @@ class TinyCase:
     write_interval: float = 0.03  #: [s]
     rho_fluid: float = 1.2  #: rhoInf of the (passive) carrier fluid [kg/m^3]
     gravity: tuple[float, float, float] = (0.0, -9.81, 0.0)  #: [m/s^2]
+    write_format: str = "ascii"  #: controlDict writeFormat (ascii or binary)
+    write_compression: bool = False  #: controlDict writeCompression (v1912 ignores it for binary)
 
     @property
     def n_particles(self) -> int:
@@ -175,9 +178,9 @@ deltaT          {p.delta_t:.15g};
 writeControl    runTime;
 writeInterval   {p.write_interval:.15g};
 purgeWrite      0;
-writeFormat     ascii;
+writeFormat     {p.write_format};
 writePrecision  15;
-writeCompression off;
+writeCompression {"on" if p.write_compression else "off"};
 timeFormat      general;
 timePrecision   8;
 runTimeModifiable no;
@@ -357,8 +360,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--end-time", type=float, default=TinyCase.end_time)
     ap.add_argument("--write-interval", type=float, default=TinyCase.write_interval)
     ap.add_argument("--nlayers", type=int, default=TinyCase.nlayers)
+    ap.add_argument("--binary", action="store_true", help="writeFormat binary")
+    ap.add_argument("--compress", action="store_true", help="writeCompression on")
     a = ap.parse_args(argv)
-    p = make_case(a.case, TinyCase(end_time=a.end_time, write_interval=a.write_interval, nlayers=a.nlayers))
+    p = make_case(a.case, TinyCase(end_time=a.end_time, write_interval=a.write_interval, nlayers=a.nlayers,
+                                   write_format="binary" if a.binary else "ascii", write_compression=a.compress))
     print(f"wrote {a.case}: {p.n_particles} particles, box {tuple(round(x, 6) for x in p.box)} m")
     print({k: v for k, v in asdict(p).items()})
     return 0

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError, ParameterError
+from .lists import exists, find
 from .mesh import Patch, PolyMesh
 
 FloatArray = NDArray[np.float64]
@@ -35,11 +36,13 @@ def _is_time_name(name: str) -> bool:
 
 
 def _foam_dict(path: Path) -> dict[str, Any]:
-    """A dictionary file parsed with foamlib, as plain nested dicts."""
+    """A dictionary file (or its ``.gz``) parsed with foamlib, as plain nested dicts."""
     from foamlib import FoamFile
 
-    if not path.is_file():
+    found = find(path)
+    if found is None:
         raise InputError(path, "file is missing")
+    path = found
     try:
         d: Any = FoamFile(path).as_dict()
         return dict(d)
@@ -149,8 +152,8 @@ class FoamCase:
         for parent in [self.root, *self.processors[:1]]:
             for d in self._cloud_dirs(parent):
                 for c in (d / "lagrangian").iterdir():
-                    if c.is_dir() and ((c / "positions").exists() or (c / "coordinates").exists()
-                                       or (c / "origId").exists()):
+                    if c.is_dir() and (exists(c / "positions") or exists(c / "coordinates")
+                                       or exists(c / "origId")):
                         names.add(c.name)
         if not names or DEFAULT_CLOUD in names:
             return DEFAULT_CLOUD
@@ -193,16 +196,16 @@ class FoamCase:
 
     def exact_time(self, e: TimeEntry) -> float:
         """The exact time value from ``<t>/uniform/time`` (falls back to the directory name)."""
-        f = e.dirs[0] / "uniform" / "time"
-        if f.is_file():
+        f = find(e.dirs[0] / "uniform" / "time")
+        if f is not None:
             d = _foam_dict(f)
             if "value" in d:
                 return _float(d, "value", f)
         return e.value
 
     def time_dict(self, e: TimeEntry) -> dict[str, Any]:
-        f = e.dirs[0] / "uniform" / "time"
-        return _foam_dict(f) if f.is_file() else {}
+        f = find(e.dirs[0] / "uniform" / "time")
+        return _foam_dict(f) if f is not None else {}
 
     # ------------------------------------------------------------------ dictionaries
     @cached_property
@@ -232,8 +235,8 @@ class FoamCase:
 
     @cached_property
     def gravity(self) -> FloatArray | None:
-        f = self.root / "constant" / "g"
-        if not f.is_file():
+        f = find(self.root / "constant" / "g")
+        if f is None:
             return None
         v = _foam_dict(f).get("value")
         if v is None:
@@ -245,8 +248,8 @@ class FoamCase:
 
     @cached_property
     def rho_inf(self) -> float | None:
-        f = self.root / "constant" / "transportProperties"
-        if not f.is_file():
+        f = find(self.root / "constant" / "transportProperties")
+        if f is None:
             return None
         v = _foam_dict(f).get("rhoInf")
         if isinstance(v, list | tuple):  # rhoInf [1 -3 0 0 0 0 0] 1.2 style
@@ -266,7 +269,7 @@ class FoamCase:
         if proc_time_dir.parent == self.root:
             return self.mesh
         d = proc_time_dir.parent / "constant" / "polyMesh"
-        return PolyMesh(d) if (d / "points").is_file() else self.mesh
+        return PolyMesh(d) if exists(d / "points") else self.mesh
 
     @cached_property
     def patches(self) -> list[Patch]:
@@ -314,8 +317,8 @@ class FoamCase:
     def wall_velocity(self) -> dict[str, FloatArray]:
         """Per wall patch the boundary value of ``0/U`` (noSlip, missing or non-uniform -> 0) [m/s]."""
         out = {w: np.zeros(3) for w in self.wall_patches}
-        f = self.root / "0" / "U"
-        if not f.is_file():
+        f = find(self.root / "0" / "U")
+        if f is None:
             return out
         bf = _foam_dict(f).get("boundaryField", {})
         if not isinstance(bf, dict):

@@ -15,7 +15,16 @@ from ...errors import InputError, ParameterError
 from ...snapshot import Contacts, Particles, Snapshot, Walls, minimum_image
 from .case import FoamCase, TimeEntry
 from .forces import ContactModel, contact_model, pair_force, wall_force
-from .lists import as_labels, open_list, parse_field_field_body, parse_list_body, read_field_field, read_list
+from .lists import (
+    as_labels,
+    exists,
+    find,
+    open_list,
+    parse_field_field_body,
+    parse_list_body,
+    read_field_field,
+    read_list,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -76,11 +85,12 @@ class RawCloud:
 def _per_parcel(cdir: Path, name: str, width: int, n: int | None, required: bool, counter: list[int]
                 ) -> FloatArray | None:
     p = cdir / name
-    if not p.is_file():
+    if not exists(p):
         if required:
             raise InputError(p, "file is missing")
         return None
     fl = open_list(p)
+    p = fl.path
     counter[0] += fl.nbytes
     if n is not None and fl.uniform and fl.count != n:  # check before expanding N{v}
         raise InputError(p, f"has {fl.count} entries but the other cloud files have {n}")
@@ -98,6 +108,22 @@ def _positive(a: FloatArray, path: Path, what: str) -> FloatArray:
     return a
 
 
+def _real(p: Path) -> Path:
+    """The file read for ``p`` (``p`` or ``p.gz``), for messages; ``p`` itself if neither exists."""
+    return find(p) or p
+
+
+def _check_orig_id(oid: FloatArray, cdir: Path) -> None:
+    """Refuse a cloud whose origIds were all reset to -1 (v1912's foamFormatConvert does that)."""
+    if oid.size and np.all(oid == -1):
+        records = exists(cdir / _PAIR_FILES[1])
+        raise InputError(_real(cdir / "origId"),
+                         f"origId is -1 for all {oid.size} parcels, as v1912's foamFormatConvert rewrites it: the "
+                         "parcels cannot be identified" + (" and the collision records, which name their partners "
+                                                           "by origId, cannot be matched" if records else "")
+                         + "; read the solver's own output (demcg reads writeFormat binary and .gz files directly)")
+
+
 def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
     """Arrays of one cloud directory (one processor)."""
     counter = [0]
@@ -108,14 +134,14 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
                 "n_particle": np.zeros(0), "U": z3, "L": z3, "f": z3, "torque": z3, "pair_counts": zi,
                 "pair_proc": zi, "pair_id": zi, "pair_xi": z3, "wall_counts": zi, "wall_prel": z3,
                 "wall_xi": z3, "nbytes": 0}
-    if (cdir / "positions").is_file():
+    if exists(cdir / "positions"):
         pos = _per_parcel(cdir, "positions", 4, None, True, counter)
         assert pos is not None
         x = np.ascontiguousarray(pos[:, :3])
-    elif (cdir / "coordinates").is_file():
+    elif exists(cdir / "coordinates"):
         co = _per_parcel(cdir, "coordinates", 7, None, True, counter)
         assert co is not None
-        x = _coordinates_to_positions(case, time_dir, cdir / "coordinates", co)
+        x = _coordinates_to_positions(case, time_dir, _real(cdir / "coordinates"), co)
     else:
         raise InputError(cdir / "positions", "file is missing (and no coordinates file either)")
     n = x.shape[0]
@@ -126,13 +152,14 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
     out: dict[str, Any] = {"x": x, "n": n}
     oid = get("origId")
     assert oid is not None
-    out["orig_id"] = as_labels(oid[:, 0], cdir / "origId", "origId")
+    _check_orig_id(oid[:, 0], cdir)
+    out["orig_id"] = as_labels(oid[:, 0], _real(cdir / "origId"), "origId")
     op = get("origProcId", required=False)
-    out["orig_proc"] = np.zeros(n, np.int64) if op is None else as_labels(op[:, 0], cdir / "origProcId",
+    out["orig_proc"] = np.zeros(n, np.int64) if op is None else as_labels(op[:, 0], _real(cdir / "origProcId"),
                                                                            "origProcId")
     d = get("d")
     assert d is not None
-    out["d"] = _positive(d[:, 0], cdir / "d", "diameter")
+    out["d"] = _positive(d[:, 0], _real(cdir / "d"), "diameter")
     rho = get("rho", required=False)
     if rho is None:
         rho0 = case.cloud_properties.get("constantProperties", {}).get("rho0")
@@ -145,9 +172,10 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
             raise InputError(case.root / "constant" / f"{case.cloud}Properties",
                              f"constantProperties rho0 {rho0!r} is not a number") from None
     else:
-        out["rho"] = _positive(rho[:, 0], cdir / "rho", "density")
+        out["rho"] = _positive(rho[:, 0], _real(cdir / "rho"), "density")
     npart = get("nParticle", required=False)
-    out["n_particle"] = np.ones(n) if npart is None else _positive(npart[:, 0], cdir / "nParticle", "nParticle")
+    out["n_particle"] = np.ones(n) if npart is None else _positive(npart[:, 0], _real(cdir / "nParticle"),
+                                                                   "nParticle")
     out["U"] = get("U", 3)
     L = get("angularMomentum", 3, required=False)
     out["L"] = np.zeros((n, 3)) if L is None else L
@@ -156,9 +184,10 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
 
     def ff(name: str, width: int) -> tuple[IntArray, FloatArray] | None:
         p = cdir / name
-        if not p.is_file():
+        if not exists(p):
             return None
         fl = open_list(p)
+        p = fl.path
         counter[0] += fl.nbytes
         c, v = parse_field_field_body(fl, width)
         if c.size != n:
@@ -173,10 +202,10 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
         c0 = pairs[0][0]  # type: ignore[index]
         for nm, p in zip(_PAIR_FILES[1:], pairs[1:], strict=True):
             if not np.array_equal(p[0], c0):  # type: ignore[index]
-                raise InputError(cdir / nm, f"record counts per parcel disagree with {_PAIR_FILES[0]}")
+                raise InputError(_real(cdir / nm), f"record counts per parcel disagree with {_PAIR_FILES[0]}")
         out["pair_counts"] = c0
-        out["pair_proc"] = as_labels(pairs[0][1][:, 0], cdir / _PAIR_FILES[0], "origProcId")  # type: ignore[index]
-        out["pair_id"] = as_labels(pairs[1][1][:, 0], cdir / _PAIR_FILES[1], "origId")  # type: ignore[index]
+        out["pair_proc"] = as_labels(pairs[0][1][:, 0], _real(cdir / _PAIR_FILES[0]), "origProcId")  # type: ignore[index]
+        out["pair_id"] = as_labels(pairs[1][1][:, 0], _real(cdir / _PAIR_FILES[1]), "origId")  # type: ignore[index]
         out["pair_xi"] = pairs[2][1]  # type: ignore[index]
     else:
         out["pair_counts"] = np.zeros(n, np.int64)
@@ -189,7 +218,7 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
         if missing:
             raise InputError(cdir / missing[0], "file is missing (the other wall collision records exist)")
         if not np.array_equal(walls[0][0], walls[1][0]):  # type: ignore[index]
-            raise InputError(cdir / _WALL_FILES[1], f"record counts per parcel disagree with {_WALL_FILES[0]}")
+            raise InputError(_real(cdir / _WALL_FILES[1]), f"record counts per parcel disagree with {_WALL_FILES[0]}")
         out["wall_counts"] = walls[0][0]  # type: ignore[index]
         out["wall_prel"] = walls[0][1]  # type: ignore[index]
         out["wall_xi"] = walls[1][1]  # type: ignore[index]
@@ -207,7 +236,7 @@ def _coordinates_to_positions(case: FoamCase, time_dir: Path, path: Path, co: Fl
             "(or write positions with the OpenFOAM tools)")
     try:
         mesh = case.processor_mesh(time_dir)
-        if (time_dir / "polyMesh" / "points").is_file():  # moving / changing mesh
+        if exists(time_dir / "polyMesh" / "points"):  # moving / changing mesh
             raise InputError(path, f"the mesh changes with time; cannot convert coordinates: {hint}")
         if np.any(mesh.tet_base_points < 0):
             raise InputError(path, f"mesh has faces without a valid tet base point; cannot convert coordinates: {hint}")
@@ -216,7 +245,43 @@ def _coordinates_to_positions(case: FoamCase, time_dir: Path, path: Path, co: Fl
     except InputError as exc:
         if "writeLagrangianPositions" in str(exc):
             raise
-        raise InputError(path, f"no positions file and the coordinates cannot be converted ({exc.reason}): {hint}") from None
+        raise InputError(path, f"no positions file and the coordinates cannot be converted ({exc}): {hint}") from None
+
+
+def _match_partners(proc: IntArray, oid: IntArray, pproc: IntArray, pid: IntArray
+                    ) -> tuple[IntArray, NDArray[np.bool_], tuple[int, int] | None]:
+    """Row of every record's partner (by origProcId, origId), the mask of records whose partner does not
+    exist, and the first duplicated (origProcId, origId) or None.
+
+    Dense ids (every case OpenFOAM writes: origId counts from 0 per processor) use a lookup table, O(N);
+    others a sort.
+    """
+    n = proc.size
+    if n == 0:
+        return np.zeros(pproc.size, np.int64), np.ones(pproc.size, bool), None
+    span = int(oid.max()) + 1
+    size = (int(proc.max()) + 1) * span
+    if size <= 4 * n + 1024:
+        table = np.full(size, -1, np.int64)
+        keys = proc * span + oid
+        table[keys] = np.arange(n)
+        if np.count_nonzero(table >= 0) != n:  # a key was written twice
+            seen = np.zeros(size, np.int64)
+            np.add.at(seen, keys, 1)
+            k = int(np.argmax(seen > 1))
+            return np.zeros(0, np.int64), np.zeros(0, bool), (k // span, k % span)
+        ok = (pproc <= proc.max()) & (pid < span)
+        rows = table[np.where(ok, pproc * span + pid, 0)]
+        return np.maximum(rows, 0), ~ok | (rows < 0), None
+    keys = proc * ID_STRIDE + oid
+    order = np.argsort(keys, kind="stable")
+    sk = keys[order]
+    if np.any(sk[1:] == sk[:-1]):
+        k = int(sk[1:][sk[1:] == sk[:-1]][0])
+        return np.zeros(0, np.int64), np.zeros(0, bool), (k // ID_STRIDE, k % ID_STRIDE)
+    pkeys = pproc * ID_STRIDE + pid
+    pos = np.minimum(np.searchsorted(sk, pkeys), n - 1)
+    return order[pos].astype(np.int64), sk[pos] != pkeys, None
 
 
 def read_raw(case: FoamCase, e: TimeEntry) -> RawCloud:
@@ -237,36 +302,29 @@ def read_raw(case: FoamCase, e: TimeEntry) -> RawCloud:
     source = parts[0][0] if len(parts) == 1 else case.root / e.name
 
     def cat(key: str) -> Any:
-        return np.concatenate([p[key] for _, p in parts])
+        return parts[0][1][key] if len(parts) == 1 else np.concatenate([p[key] for _, p in parts])
 
     x = cat("x")
     n = x.shape[0]
     f_parts = [p["f"] for _, p in parts]
     t_parts = [p["torque"] for _, p in parts]
-    f = np.concatenate(f_parts) if all(a is not None for a in f_parts) else None
-    tq = np.concatenate(t_parts) if all(a is not None for a in t_parts) else None
+    f = cat("f") if all(a is not None for a in f_parts) else None
+    tq = cat("torque") if all(a is not None for a in t_parts) else None
     orig_id, orig_proc = cat("orig_id"), cat("orig_proc")
-    keys = orig_proc * ID_STRIDE + orig_id
-    order = np.argsort(keys, kind="stable")
-    sk = keys[order]
-    if n and np.any(sk[1:] == sk[:-1]):
-        k = int(sk[1:][sk[1:] == sk[:-1]][0])
-        where = parts[0][0] / "origId" if len(parts) == 1 else source
-        raise InputError(where, f"two parcels have the same (origProcId, origId) = ({k // ID_STRIDE}, {k % ID_STRIDE})")
     pair_counts = cat("pair_counts")
     pair_owner = np.repeat(np.arange(n), pair_counts)
-    pkeys = cat("pair_proc") * ID_STRIDE + cat("pair_id")
-    pos = np.searchsorted(sk, pkeys)
-    posc = np.minimum(pos, max(n - 1, 0))
-    bad = (pos >= n) | (sk[posc] != pkeys) if n else np.ones(pkeys.size, bool)
+    pair_proc, pair_id = cat("pair_proc"), cat("pair_id")
+    pair_other, bad, dup = _match_partners(orig_proc, orig_id, pair_proc, pair_id)
+    if dup is not None:
+        where = _real(parts[0][0] / "origId") if len(parts) == 1 else source
+        raise InputError(where, f"two parcels have the same (origProcId, origId) = ({dup[0]}, {dup[1]})")
     if np.any(bad):
         k = int(np.argmax(bad))
         owner = int(pair_owner[k])
         pdir = parts[0][0]
-        raise InputError(pdir / "collisionRecordsPairOrigIdOfOther",
+        raise InputError(_real(pdir / "collisionRecordsPairOrigIdOfOther"),
                          f"parcel (origProcId {orig_proc[owner]}, origId {orig_id[owner]}) has a contact record with "
-                         f"(origProcId {pkeys[k] // ID_STRIDE}, origId {pkeys[k] % ID_STRIDE}), which does not exist")
-    pair_other = order[posc].astype(np.int64)
+                         f"(origProcId {pair_proc[k]}, origId {pair_id[k]}), which does not exist")
     nbytes = sum(int(p["nbytes"]) for _, p in parts)
     return RawCloud(source, orig_id, orig_proc, x, cat("d"), cat("rho"), cat("n_particle"), cat("U"), cat("L"),
                     f, tq, pair_owner.astype(np.int64), pair_other, cat("pair_xi"),

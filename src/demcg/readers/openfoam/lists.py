@@ -13,12 +13,18 @@ Grammar handled (OpenFOAM ``UList::writeList`` / ``List::writeEntry`` output):
   ``k(e1 ... ek)``, ``k{e}`` or the multi-line ``k ( ... )`` form of long sub-lists.
 
 All numbers are parsed with correct rounding (``strtod``), so values are bit-identical to OpenFOAM's.
+
+``writeFormat binary`` bodies are decoded by :mod:`.binary` (``numpy.frombuffer``); compressed files
+(``NAME.gz``, ASCII or binary inside, ``writeCompression on``) are found and decompressed here
+(:func:`find`), so every reader of the package sees them as the plain files.
 """
 
 from __future__ import annotations
 
+import gzip
 import re
 import warnings
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,9 +33,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
+from . import binary as _bin
 
 __all__ = [
     "FoamListFile",
+    "find",
+    "exists",
+    "read_bytes",
     "as_labels",
     "read_header",
     "read_list",
@@ -41,7 +51,7 @@ __all__ = [
 _STRIP = bytes.maketrans(b"(){}", b"    ")
 # field-fields: '{' marks a uniform sub-list; turn it into a 'nan' token the walk recognises
 _STRIP_FF = bytes.maketrans(b"()}", b"   ")
-_HEADER_KV = re.compile(rb"^\s*(\w+)\s+([^;]*);", re.M)
+_HEADER_KV = re.compile(rb'^\s*(\w+)\s+((?:"[^"]*"|[^;"])*);', re.M)  # a quoted value may hold ';' (arch)
 _COUNT_RE = re.compile(rb"(\d+)\s*([({])")
 MAX_COUNT = 2**31 - 1  # OpenFOAM labels are 32-bit
 _TEXT = bytes(range(32, 127)) + b"\t\n\r\f\v"  # bytes an ASCII list may hold
@@ -57,7 +67,9 @@ class FoamListFile:
     header: the ``FoamFile`` header entries (``format``, ``class``, ``object``, ...).
     count: the list length N written before the body.
     uniform: True for the ``N{value}`` form.
-    body: the bytes between the outer parentheses (or braces) of the list.
+    body: the bytes between the outer parentheses (or braces) of the list (ASCII only).
+    body_line: 1-based line number of the first byte of ``body`` in the file.
+    data: binary files: the whole (decompressed) file; the list starts at ``start``.
     """
 
     path: Path
@@ -65,11 +77,18 @@ class FoamListFile:
     count: int
     uniform: bool
     body: bytes
-    body_line: int = 1  # 1-based line number of the first byte of ``body`` in the file
+    body_line: int = 1
+    data: bytes | None = None
+    start: int = 0
+
+    @property
+    def binary(self) -> bool:
+        return self.data is not None
 
     @property
     def nbytes(self) -> int:
-        return len(self.body)
+        """Bytes of the list (the body of an ASCII list; everything after the header of a binary one)."""
+        return len(self.data) - self.start if self.data is not None else len(self.body)
 
 
 def _skip_comments(data: bytes, pos: int) -> int:
@@ -104,24 +123,63 @@ def read_header(data: bytes, path: Path) -> tuple[dict[str, str], int]:
     return hdr, b + 1
 
 
-def open_list(path: Path) -> FoamListFile:
-    """Read ``path`` and split it into header, count and list body (no number conversion yet)."""
+def find(path: Path) -> Path | None:
+    """The file OpenFOAM reads for ``path``: ``path`` itself or, if absent, ``path.gz``; None if neither is.
+
+    Both present is refused: OpenFOAM removes the other one whenever it writes a file, so two copies mean
+    that one is stale, and reading either could be wrong.
+    """
+    p = Path(path)
+    if p.suffix == ".gz":
+        return p if p.is_file() else None
+    gz = p.with_name(p.name + ".gz")
+    if p.is_file():
+        if gz.is_file():
+            raise InputError(p, f"both {p.name} and {gz.name} exist (OpenFOAM would read {p.name}); "
+                                "remove the stale one")
+        return p
+    return gz if gz.is_file() else None
+
+
+def exists(path: Path) -> bool:
+    """Whether ``path`` or ``path.gz`` is a file."""
+    return find(path) is not None
+
+
+def read_bytes(path: Path) -> tuple[Path, bytes]:
+    """The file found for ``path`` (see :func:`find`) and its bytes, decompressed if it is ``.gz``."""
+    p = find(path)
+    if p is None:
+        if Path(path).is_dir():
+            raise InputError(path, "is a directory, expected a list file")
+        raise InputError(path, "file is missing")
     try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(path, "file is missing") from None
+        data = p.read_bytes()
     except IsADirectoryError:
-        raise InputError(path, "is a directory, expected a list file") from None
+        raise InputError(p, "is a directory, expected a list file") from None
     except OSError as exc:
-        raise InputError(path, f"cannot read: {exc.strerror}") from None
-    if not data.strip():
+        raise InputError(p, f"cannot read: {exc.strerror}") from None
+    if p.suffix == ".gz":
+        try:
+            data = gzip.decompress(data)
+        except (OSError, EOFError, zlib.error) as exc:
+            raise InputError(p, f"cannot decompress (gzip: {exc}): the file is truncated or corrupted") from None
+    return p, data
+
+
+def open_list(path: Path) -> FoamListFile:
+    """Read ``path`` (or ``path.gz``) and split it into header, count and list body (no number conversion
+    yet); binary files keep their bytes for :mod:`.binary`."""
+    path, data = read_bytes(path)
+    if not data or data.isspace():
         raise InputError(path, "file is empty (still being written?)")
     hdr, pos = read_header(data, path)
     fmt = hdr.get("format", "ascii")
-    if fmt != "ascii":
-        raise InputError(path, f"format {fmt} is not supported (only writeFormat ascii); "
-                               "convert with foamFormatConvert or rerun with writeFormat ascii")
     pos = _skip_comments(data, pos)
+    if fmt == "binary":
+        return FoamListFile(path, hdr, -1, False, b"", data.count(b"\n", 0, pos) + 1, data, pos)
+    if fmt != "ascii":
+        raise InputError(path, f"format {fmt!r} is not ascii or binary")
     m = _COUNT_RE.match(data, pos)
     if m is None:
         if data.startswith(b"(", pos):  # list without a leading size
@@ -141,8 +199,8 @@ def open_list(path: Path) -> FoamListFile:
     junk = data[start:].translate(None, _TEXT)
     if junk:
         k = data.index(junk[:1], start)
-        raise InputError(path, "binary data where ASCII numbers are expected (writeFormat binary or a "
-                               "corrupted file? only ascii is supported)", data.count(b"\n", 0, k) + 1)
+        raise InputError(path, "binary data where ASCII numbers are expected (the header says format ascii: "
+                               "a corrupted file?)", data.count(b"\n", 0, k) + 1)
     if opener == b"(" and data.count(b"(", start) > data.count(b")", start):
         raise InputError(path, "the list is not closed: the file is truncated (or still being written)")
     end = data.rfind(closer)
@@ -184,8 +242,8 @@ def _bad_token(f: FoamListFile) -> InputError:
         return InputError(f.path, "malformed list: a token is not a number")
     line, tok = loc
     if tok == "binary data":
-        return InputError(f.path, "binary data where ASCII numbers are expected (writeFormat binary? only "
-                                  "ascii is supported)", line)
+        return InputError(f.path, "binary data where ASCII numbers are expected (the header says format "
+                                  "ascii: a corrupted file?)", line)
     return InputError(f.path, f"malformed list: {tok} is not a number", line)
 
 
@@ -213,12 +271,84 @@ def _numbers(f: FoamListFile, table: bytes) -> NDArray[np.float64]:
     return _fromstring(tb, f)
 
 
+_CLOUD_LAYOUT = {4: (3, 1), 7: (4, 3)}  # width -> (scalars, labels) of positions / coordinates records
+
+
+def _check_tail(f: FoamListFile, end: int) -> None:
+    """Only white space and comments may follow the list that ends at ``end`` of a binary file."""
+    assert f.data is not None
+    tail = _skip_comments(f.data, end)
+    if tail < len(f.data):
+        raise InputError(f.path, f"unexpected data after the end of the binary list (byte {tail}): the list "
+                                 "sizes and the data disagree (corrupted file?)")
+
+
+def _finite(a: NDArray[np.float64], f: FoamListFile) -> NDArray[np.float64]:
+    """``a`` unchanged if all finite, else an :class:`InputError` naming the entry (binary files)."""
+    with np.errstate(all="ignore"):
+        if np.isfinite(np.sum(a)):  # one pass; a nan or inf makes the sum non-finite (so may overflow)
+            return a
+    ok = np.isfinite(a)
+    if not ok.all():
+        k = int(np.argmin(ok.reshape(-1)))
+        row = k // max(a.shape[1], 1) if a.ndim == 2 else k
+        raise InputError(f.path, f"entry {row}: value {float(a.reshape(-1)[k])!r} is not finite (nan or inf)")
+    return a
+
+
+def _binary_kind(f: FoamListFile, width: int) -> str:
+    """Component kind ("label" / "scalar") of a binary list of class ``f.header['class']`` with ``width``."""
+    cls = f.header.get("class", "")
+    kind, comps = _bin.list_kind(cls, f.path)
+    if comps != width:
+        raise InputError(f.path, f"class {cls} holds {comps} value(s) per entry, expected {width} here")
+    return kind
+
+
+def _binary_list(f: FoamListFile, width: int) -> NDArray[np.float64]:
+    """(N, width) float64 values of a binary flat list or cloud positions file."""
+    assert f.data is not None
+    arch = _bin.parse_arch(f.header, f.path)
+    cls = f.header.get("class", "")
+    if cls.startswith("Cloud"):
+        layout = _CLOUD_LAYOUT.get(width)
+        if layout is None:
+            raise InputError(f.path, f"class {cls}: a cloud file read as {width} values per parcel")
+        a, end = _bin.read_cloud(f.data, f.start, layout[0], layout[1], f.path, arch)
+        _finite(a[:, : layout[0]], f)
+    else:
+        kind = _binary_kind(f, width)
+        raw, end = _bin.read_flat(f.data, f.start, arch.dtype(kind), width, f.path, arch)
+        a = raw.astype(np.float64)
+        if kind == "scalar":
+            _finite(a, f)
+    _check_tail(f, end)
+    return a
+
+
+def _binary_field_field(f: FoamListFile, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Counts and flat float64 values of a binary list of lists (compact or nested)."""
+    assert f.data is not None
+    arch = _bin.parse_arch(f.header, f.path)
+    kind = _binary_kind(f, width)
+    read = _bin.read_compact if "Compact" in f.header.get("class", "") else _bin.read_nested
+    counts, raw, end = read(f.data, f.start, kind, width, f.path, arch)
+    _check_tail(f, end)
+    vals = raw.astype(np.float64)
+    if kind == "scalar":
+        _finite(vals, f)
+    return counts.astype(np.int64), vals
+
+
 def parse_list_body(f: FoamListFile, width: int) -> NDArray[np.float64]:
     """Numbers of a flat list with ``width`` numbers per entry, shape (N, width).
 
     ``width`` is 1 for scalar/label fields, 3 for vectors, 4 for ``positions`` lines
     ``(x y z) celli`` and 7 for ``coordinates`` lines ``(b0 b1 b2 b3) celli tetFacei tetPti``.
+    Binary files are decoded by their class and arch (labels come back as exact float64).
     """
+    if f.binary:
+        return _binary_list(f, width)
     arr = _numbers(f, _STRIP)
     if not np.all(np.isfinite(arr)):
         raise _nonfinite(f)
@@ -237,6 +367,10 @@ def as_labels(a: NDArray[np.float64], path: Path, what: str = "label", minimum: 
     """``a`` as int64 labels; raise :class:`InputError` (naming ``path`` and the entry) if an entry is not
     an integer in ``[minimum, 2^31)``."""
     flat = a.reshape(-1)
+    with np.errstate(invalid="ignore"):
+        ints = flat.astype(np.int64)
+    if flat.size and np.array_equal(ints, flat) and ints.min() >= minimum and ints.max() <= MAX_COUNT:
+        return ints.reshape(a.shape)
     ok = (flat == np.floor(flat)) & (flat >= minimum) & (flat <= MAX_COUNT)
     if not np.all(ok):
         k = int(np.argmin(ok))
@@ -304,7 +438,10 @@ def _walk(tok: NDArray[np.float64], n: int, width: int) -> tuple[NDArray[np.int6
 
 def parse_field_field_body(f: FoamListFile, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Counts (N,) and flattened values (sum counts, width) of a ``labelFieldField`` /
-    ``vectorFieldField`` list (``width`` 1 or 3)."""
+    ``vectorFieldField`` list (``width`` 1 or 3); binary files also in the compact form
+    (``labelFieldCompactField``, ``faceCompactList``: start offsets, then the flat values)."""
+    if f.binary:
+        return _binary_field_field(f, width)
     tb = f.body.replace(b"{", b" nan ").translate(_STRIP_FF)
     tok = _fromstring(tb, f) if tb.strip() else np.zeros(0)
     # 'nan' marks a uniform sub-list 'k{v}'; any other nan or inf is bad data

@@ -1,7 +1,10 @@
 """The polyMesh pieces the reader needs: points, faces, owner/neighbour, boundary patches, face and
-cell centres computed exactly as OpenFOAM does (``primitiveMeshFaceCentresAndAreas.C``,
+cell centres and cell volumes computed exactly as OpenFOAM does (``primitiveMeshFaceCentresAndAreas.C``,
 ``primitiveMeshCellCentresAndVols.C``), the face base points of ``polyMeshTetDecomposition`` and
 the barycentric -> Cartesian conversion of the ``coordinates`` cloud file.
+
+Every file may be ASCII or binary (``faceCompactList`` faces, any ``arch``) and may be gzipped (``NAME.gz``);
+:class:`~demcg.meshes.openfoam.OpenFOAMMesh` is built on the same :class:`PolyMesh`.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
-from .lists import as_labels, read_field_field, read_list
+from .lists import as_labels, exists, find, read_field_field, read_list
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -38,11 +41,13 @@ class Patch:
 
 
 def read_boundary(path: Path) -> list[Patch]:
-    """Patches of a ``polyMesh/boundary`` file (parsed with foamlib)."""
+    """Patches of a ``polyMesh/boundary`` file (or its ``.gz``; parsed with foamlib)."""
     from foamlib import FoamFile
 
-    if not path.is_file():
+    found = find(path)
+    if found is None:
         raise InputError(path, "file is missing (mesh boundary)")
+    path = found
     try:
         entries: Any = FoamFile(path)[None]
     except Exception as exc:  # foamlib raises various parse errors
@@ -68,7 +73,7 @@ class PolyMesh:
 
     def __init__(self, directory: Path) -> None:
         self.dir = directory
-        if not (directory / "points").is_file():
+        if not exists(directory / "points"):
             raise InputError(directory / "points", "file is missing (mesh points)")
 
     @cached_property
@@ -171,9 +176,19 @@ class PolyMesh:
             areas[t] = 0.5 * np.cross(a1 - a0, a2 - a0)
         return ctrs, areas
 
-    @cached_property
+    @property
     def cell_centres(self) -> FloatArray:
-        """Cell centres as ``primitiveMesh::makeCellCentresAndVols`` (face-pyramid volume weighting)."""
+        """(C, 3) cell centres [m] as ``primitiveMesh::makeCellCentresAndVols`` (face-pyramid weighting)."""
+        return self._cell_centres_volumes[0]
+
+    @property
+    def cell_volumes(self) -> FloatArray:
+        """(C,) cell volumes [m^3] as ``primitiveMesh::makeCellCentresAndVols`` (OpenFOAM's ``V``)."""
+        return self._cell_centres_volumes[1]
+
+    @cached_property
+    def _cell_centres_volumes(self) -> tuple[FloatArray, FloatArray]:
+        """Cell centres and volumes as ``primitiveMesh::makeCellCentresAndVols`` (v1912)."""
         fctr, farea = self.face_centres_areas
         own, nei = self.owner, self.neighbour
         nc = self.n_cells
@@ -196,7 +211,8 @@ class PolyMesh:
         np.add.at(vol, nei, pyr)
         ok = np.abs(vol) > VSMALL
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(ok[:, None], ctr / vol[:, None], cest)
+            centres = np.where(ok[:, None], ctr / vol[:, None], cest)
+        return centres, vol * (1.0 / 3.0)
 
     # ---------------------------------------------------------------- tet decomposition
     @staticmethod
