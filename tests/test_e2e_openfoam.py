@@ -1,8 +1,10 @@
 """End to end with the real solver: generate a tiny DEM case, run OpenFOAM v1912, read it with demcg.
 
 The case (``tests/e2e/make_tiny_case.py``, a synthetic set-up run by the real solver): 200 polydisperse
-spheres falling onto the floor of a box that is cyclic in x and walled in z, written at 5 times. Running
-it needs Debian's ``openfoam`` package (``ci/install_system.sh``); without it every test here skips.
+spheres falling onto the floor of a box that is cyclic in x and walled in z, written at 5 times. It is run
+twice, with ``writeFormat ascii`` and with ``writeFormat binary`` (mesh and output), and every test below
+runs on both. Running it needs Debian's ``openfoam`` package (``ci/install_system.sh``); without it every
+test here skips.
 
 What is checked, at every written time:
 
@@ -15,11 +17,15 @@ What is checked, at every written time:
   forces) reproduce OpenFOAM's stored per-parcel force ``f``: max |sum - f| / max |f| <= 1e-8;
 * coarse-grained density conserves mass: sum(rho * cell_volume) == total mass to 1e-10 on a grid
   covering the domain, with Heaviside cell binning and with a cell-averaged top-hat that crosses the
-  cyclic boundary (skipped while demcg.coarse_grain / Heaviside / UniformGrid do not exist).
+  cyclic boundary (skipped while demcg.coarse_grain / Heaviside / UniformGrid do not exist);
+* ``demcg write-openfoam`` writes in the case's writeFormat and writeCompression (ascii / binary, plain /
+  ``.gz``), and OpenFOAM itself reads what it wrote: ``foamListTimes`` lists the time, ``postProcess -func
+  'mag(U.cg)'`` equals |u| and sum(rho.cg V) (OpenFOAM's V) is the particles' mass.
 """
 
 from __future__ import annotations
 
+import gzip
 import importlib.util
 import math
 import os
@@ -72,11 +78,11 @@ def _run(app: str, case: Path, timeout: float = 300.0) -> None:
         pytest.fail(f"{app} failed with exit code {proc.returncode}:\n" + "\n".join(tail))
 
 
-@pytest.fixture(scope="module")
-def case(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
-    """The tiny case, generated and run once per test session (about 6 s on 2 cores)."""
-    c = tmp_path_factory.mktemp("of_e2e") / "tiny"
-    params = gen.make_case(c)
+@pytest.fixture(scope="module", params=["ascii", "binary"])
+def case(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
+    """The tiny case, generated and run once per write format (about 6 s each on 2 cores)."""
+    c = tmp_path_factory.mktemp(f"of_e2e_{request.param}") / "tiny"
+    params = gen.make_case(c, gen.TinyCase(write_format=request.param))
     _run("blockMesh", c)
     _run(SOLVER, c)  # keeps log.icoUncoupledKinematicParcelFoam in the case: nSubCycles come from it
     return c, params
@@ -102,6 +108,10 @@ def _dir_for(c: Path, t: float) -> Path:
     return dirs[best]
 
 
+def _is_binary(path: Path) -> bool:
+    return re.search(rb"^\s*format\s+binary;", path.read_bytes()[:2000], re.M) is not None
+
+
 def _field(tdir: Path, name: str) -> np.ndarray:
     """One cloud field as OpenFOAM wrote it, parsed by foamlib (independent of demcg's reader)."""
     from foamlib import FoamFile
@@ -111,8 +121,15 @@ def _field(tdir: Path, name: str) -> np.ndarray:
 
 
 def _record_counts(tdir: Path, name: str) -> np.ndarray:
-    """Per-parcel entry counts of a collision-record field-field (``k(...)`` or ``k{...}`` per line)."""
-    text = (tdir / "lagrangian" / "kinematicCloud" / name).read_text()
+    """Per-parcel entry counts of a collision-record field-field (``k(...)`` or ``k{...}`` per line; in
+    binary the compact form, start offsets then values, parsed by foamlib)."""
+    path = tdir / "lagrangian" / "kinematicCloud" / name
+    if _is_binary(path):
+        from foamlib import FoamFile
+
+        offsets, _ = FoamFile(path)[None]  # type: ignore[misc]
+        return np.diff(np.asarray(offsets, dtype=np.int64))
+    text = path.read_text()
     body = text.split("}", 1)[1]  # after the FoamFile header
     m = re.search(r"^\s*(\d+)\s*\(\s*$", body, re.M)
     assert m is not None, f"unexpected layout of {name}"
@@ -268,3 +285,51 @@ def test_coarse_grained_mass_conservation(case: tuple[Path, Any], kernel: str, a
     assert rho.shape == vol.shape
     total = float(np.sum(rho * vol))
     assert total == pytest.approx(float(snap.particles.mass.sum()), rel=1e-10)
+
+
+@pytest.mark.parametrize("compress", [False, True], ids=["plain", "writeCompression"])
+def test_write_openfoam_in_the_case_format_read_by_openfoam(case: tuple[Path, Any], compress: bool,
+                                                            tmp_path: Path) -> None:
+    """``demcg write-openfoam`` writes the fields as the case writes its own files; OpenFOAM reads them."""
+    from foamlib import FoamFieldFile
+
+    from demcg.cli import main
+    from demcg.meshes.openfoam import OpenFOAMMesh
+
+    src, _ = case
+    c = tmp_path / "case"
+    shutil.copytree(src, c)
+    cd = c / "system" / "controlDict"
+    cd.write_text(re.sub(r"^writeCompression\s+\w+;", f"writeCompression {'on' if compress else 'off'};",
+                         cd.read_text(), flags=re.M))
+    binary = _is_binary(c / "constant" / "polyMesh" / "points")
+    assert main(["write-openfoam", str(c), "--times", "latest", "--kernel", "heaviside", "--fields", "rho,u",
+                 "-q"]) == 0
+    tdir = _dir_for(c, demcg.list_times(c)[-1])
+    ext = ".gz" if compress else ""
+    for name in ("rho.cg", "U.cg"):
+        assert (tdir / (name + ext)).is_file() and not (tdir / (name + ("" if compress else ".gz"))).exists()
+        head = (gzip.decompress if compress else bytes)((tdir / (name + ext)).read_bytes())[:800]
+        assert re.search(rb"format\s+" + (b"binary" if binary else b"ascii") + b";", head), head
+    snap = demcg.read(c, time="latest")
+    mesh = OpenFOAMMesh(c)
+    u = np.asarray(FoamFieldFile(tdir / f"U.cg{ext}").internal_field, dtype=float)
+    rho = np.asarray(FoamFieldFile(tdir / f"rho.cg{ext}").internal_field, dtype=float)
+    fields = demcg.coarse_grain(snap, mesh, demcg.Heaviside(), fields=["rho", "u"])
+    np.testing.assert_array_equal(u, fields["u"])  # foamlib reads back exactly what was written
+    np.testing.assert_array_equal(rho, fields["rho"])
+    env = dict(os.environ, WM_PROJECT_DIR=os.environ.get("WM_PROJECT_DIR", WM_PROJECT_DIR))
+    out = subprocess.run(["foamListTimes", "-case", str(c)], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and tdir.name in out.stdout.split(), out.stdout + out.stderr
+    for func in ("mag(U.cg)", "mag(rho.cg)"):
+        run = subprocess.run(["postProcess", "-case", str(c), "-func", func, "-time", tdir.name], env=env,
+                             capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0 and "FOAM FATAL" not in run.stdout + run.stderr, run.stdout[-2000:]
+    # postProcess writes in the case's format too (v1912 never compresses binary output)
+    mag_u = next(p for p in tdir.iterdir() if p.name.startswith("mag(U.cg)"))
+    got = np.asarray(FoamFieldFile(mag_u).internal_field, dtype=float)
+    np.testing.assert_allclose(got, np.linalg.norm(u, axis=1), rtol=1e-13, atol=1e-15)
+    mag_rho = next(p for p in tdir.iterdir() if p.name.startswith("mag(rho.cg)"))
+    vol = mesh.cell_volume()
+    total = float(np.sum(np.asarray(FoamFieldFile(mag_rho).internal_field, dtype=float) * vol))
+    assert total == pytest.approx(float(snap.particles.mass.sum()), rel=1e-12)

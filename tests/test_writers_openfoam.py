@@ -194,3 +194,69 @@ def test_cli_write_openfoam(tmp_path: Path) -> None:
     snap = demcg.read(case, "4.75")
     assert np.isclose((rho * OpenFOAMMesh(case).cell_volume()).sum(), snap.particles.mass.sum(), rtol=1e-12)
     assert main(["write-openfoam", str(case), "--time-dir", "5", "-q"]) == 2
+
+
+FORMATS = ROOT / "tests" / "fixtures" / "openfoam" / "formats"
+
+
+@pytest.mark.parametrize("variant,binary,compress", [("binary", True, False), ("ascii-gz", False, True),
+                                                     ("binary", True, True)])
+def test_writes_in_the_case_format(variant: str, binary: bool, compress: bool, tmp_path: Path) -> None:
+    """The case's writeFormat / writeCompression (real OpenFOAM cases of the formats fixture); read back by
+    foamlib bit for bit; a stale twin (NAME beside NAME.gz) is removed as OpenFOAM does."""
+    import gzip
+    import re
+
+    from foamlib import FoamFieldFile
+
+    from demcg.writers.openfoam import case_format
+
+    case = shutil.copytree(FORMATS / variant, tmp_path / "c")
+    cd = case / "system" / "controlDict"
+    cd.write_text(re.sub(r"^writeCompression\s+\w+;", f"writeCompression {'on' if compress else 'off'};",
+                         cd.read_text(), flags=re.M))
+    fmt = case_format(case)
+    assert (fmt.binary, fmt.compress, fmt.arch) == (binary, compress, "LSB;label=32;scalar=64")
+    stale = case / "0.06" / ("U.cg" if compress else "U.cg.gz")
+    stale.write_bytes(b"stale")
+    mesh = OpenFOAMMesh(case)
+    f = demcg.coarse_grain(demcg.read(case, time=0.06), mesh, Heaviside())
+    paths = write_openfoam(f, names=["rho", "u", "sigma"])
+    assert [p.name for p in paths] == [n + (".gz" if compress else "") for n in ("rho.cg", "U.cg", "sigma.cg")]
+    assert not stale.exists()
+    for p in paths:
+        raw = gzip.decompress(p.read_bytes()) if compress else p.read_bytes()
+        assert re.search(rb"^\s*format\s+" + (b"binary" if binary else b"ascii") + rb";", raw, re.M)
+        assert (b'arch        "LSB;label=32;scalar=64";' in raw) == binary
+    np.testing.assert_array_equal(np.asarray(FoamFieldFile(paths[0]).internal_field), f["rho"])
+    np.testing.assert_array_equal(np.asarray(FoamFieldFile(paths[1]).internal_field), f["u"])
+    # the 9-face 'top' patch of a scalar field is a list of 9 scalars, not a uniform tensor (foamlib would
+    # write a (9,) array as 'uniform (...)', which OpenFOAM rejects)
+    bf = FoamFieldFile(paths[0]).boundary_field
+    top = next(b for b in mesh.boundary if b["name"] == "top")
+    assert top["nFaces"] == 9
+    np.testing.assert_array_equal(np.asarray(bf["top"]["value"]), f["rho"][mesh.owner[top["startFace"]:][:9]])
+    raw = gzip.decompress(paths[0].read_bytes()) if compress else paths[0].read_bytes()
+    assert b"nonuniform List<scalar> \n9\n(" in raw
+
+
+def test_case_format_refusals(tmp_path: Path) -> None:
+    import re
+
+    from demcg.errors import InputError
+    from demcg.writers.openfoam import case_format
+
+    case = shutil.copytree(FORMATS / "binary", tmp_path / "c")
+    cd = case / "system" / "controlDict"
+    text = cd.read_text()
+    cd.write_text(re.sub(r"^writeFormat\s+\w+;", "writeFormat binry;", text, flags=re.M))
+    with pytest.raises(InputError, match="writeFormat 'binry' is not ascii or binary"):
+        case_format(case)
+    cd.write_text(re.sub(r"^writeCompression\s+\w+;", "writeCompression maybe;", text, flags=re.M))
+    with pytest.raises(InputError, match="writeCompression 'maybe' is not on or off"):
+        case_format(case)
+    cd.write_text(text)
+    pts = case / "constant" / "polyMesh" / "points"
+    pts.write_bytes(pts.read_bytes().replace(b'"LSB;label=32;scalar=64"', b'"MSB;label=32;scalar=64"'))
+    with pytest.raises(ParameterError, match="arch is MSB;label=32;scalar=64.*set writeFormat ascii"):
+        case_format(case)

@@ -2,8 +2,10 @@
 
 The fields must live on :class:`~demcg.meshes.openfoam.OpenFOAMMesh` of that case (cell i = OpenFOAM cell i).
 Each field becomes ``<time dir>/<name><suffix>`` (default suffix ``.cg``: ``rho.cg``, ``phi.cg``,
-``U.cg``, ``p.cg``, ``sigma.cg``, ...), written with foamlib (ASCII), atomically (a temporary file in the
-same folder, then ``os.replace``).
+``U.cg``, ``p.cg``, ``sigma.cg``, ...), written atomically (a temporary file in the same
+folder, then ``os.replace``), in the case's own ``writeFormat`` (ascii, or binary with the arch of the case's
+mesh) and ``writeCompression`` (``NAME.gz``) from ``system/controlDict`` (:func:`case_format`). As OpenFOAM
+does, writing ``NAME.gz`` removes a stale ``NAME`` and writing ``NAME`` a stale ``NAME.gz``.
 
 ==============  =====================  ===================  ===========================================
 demcg field     OpenFOAM name          class                dimensions
@@ -34,8 +36,10 @@ decomposed cases are not written (write into the reconstructed case).
 
 from __future__ import annotations
 
+import gzip
 import math
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -48,8 +52,8 @@ from .atomic import atomic_path
 if TYPE_CHECKING:
     from ..fields import Fields
 
-__all__ = ["write_openfoam", "write_foam_field", "foam_name", "time_directory", "FOAM_DIMENSIONS",
-           "DEFAULT_FIELDS"]
+__all__ = ["write_openfoam", "write_foam_field", "foam_name", "time_directory", "case_format", "FoamFormat",
+           "FOAM_DIMENSIONS", "DEFAULT_FIELDS"]
 
 #: dimension exponents (mass, length, time) of each writable field
 FOAM_DIMENSIONS: dict[str, tuple[int, int, int]] = {
@@ -64,6 +68,59 @@ DEFAULT_FIELDS: tuple[str, ...] = ("rho", "phi", "u", "p", "sigma")
 _CONSTRAINT = {"empty", "cyclic", "cyclicAMI", "cyclicACMI", "cyclicSlip", "symmetryPlane", "symmetry",
                "wedge", "nonConformalCyclic"}
 _SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # OpenFOAM symmTensor order xx xy xz yy yz zz
+
+
+@dataclass(frozen=True)
+class FoamFormat:
+    """How a case writes its files: ``writeFormat`` binary or ascii, ``writeCompression``, and the ``arch``
+    header of binary files (demcg writes little-endian 64-bit scalars)."""
+
+    binary: bool = False
+    compress: bool = False
+    arch: str = "LSB;label=32;scalar=64"
+
+
+_ON = {True, "on", "yes", "true", "compressed"}
+_OFF = {False, "off", "no", "false", "uncompressed", None}
+
+
+def case_format(case: str | Path) -> FoamFormat:
+    """The case's ``writeFormat`` and ``writeCompression`` (``system/controlDict``; ascii, uncompressed when
+    unset) and, for binary, the arch of its mesh files (OpenFOAM's default when they are ASCII).
+
+    A binary case whose arch is big-endian or has 32-bit scalars is refused (demcg writes LSB, 64-bit).
+    """
+    from foamlib import FoamFile
+
+    from ..readers.openfoam.binary import parse_arch
+    from ..readers.openfoam.lists import find, read_bytes, read_header
+
+    cd = Path(case) / "system" / "controlDict"
+    if not cd.is_file():
+        return FoamFormat()
+    try:
+        d = FoamFile(cd)
+        fmt, comp = d.get("writeFormat", "ascii"), d.get("writeCompression")
+    except Exception as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(cd, f"cannot parse ({first})") from None
+    if fmt not in ("ascii", "binary"):
+        raise InputError(cd, f"writeFormat {fmt!r} is not ascii or binary")
+    if comp not in _ON and comp not in _OFF:
+        raise InputError(cd, f"writeCompression {comp!r} is not on or off")
+    if fmt == "ascii":
+        return FoamFormat(False, comp in _ON)
+    label = 32
+    points = find(Path(case) / "constant" / "polyMesh" / "points")
+    if points is not None:
+        path, data = read_bytes(points)
+        hdr, _ = read_header(data[:4096], path)
+        a = parse_arch(hdr, path)
+        if a.order != "<" or a.scalar != 8:
+            raise ParameterError(f"{path}: the case's arch is {a}; demcg writes binary fields as LSB with 64-bit "
+                                 "scalars only: set writeFormat ascii in system/controlDict (OpenFOAM reads it)")
+        label = 8 * a.label
+    return FoamFormat(True, comp in _ON, f"LSB;label={label};scalar=64")
 
 
 def foam_name(name: str, suffix: str = ".cg") -> str:
@@ -114,34 +171,77 @@ def _values(kind: str, a: NDArray[Any], symmetric: bool) -> tuple[str, NDArray[n
     raise ParameterError(f"cannot write an array of shape {a.shape} as an OpenFOAM field")
 
 
-def _boundary_field(mesh: Any, values: NDArray[np.float64], boundary: str) -> dict[str, Any]:
-    out: dict[str, Any] = {}
+_TYPE = {1: "scalar", 3: "vector", 6: "symmTensor", 9: "tensor"}
+_BANNER = b"""/*--------------------------------*- C++ -*----------------------------------*\\
+  written by demcg (coarse-grained DEM fields)
+\\*---------------------------------------------------------------------------*/
+"""
+
+
+def _ascii_value(row: NDArray[np.float64]) -> str:
+    """One entry as OpenFOAM writes it: ``1.5`` or ``(1 2 3)`` (shortest round-trip digits)."""
+    return repr(float(row[0])) if row.size == 1 else "(" + " ".join(map(repr, row.tolist())) + ")"
+
+
+def _list_entry(values: NDArray[np.float64], fmt: FoamFormat) -> bytes:
+    """``nonuniform List<T> N(...)``: N entries, ASCII or raw little-endian float64 bytes."""
+    v = values.reshape(values.shape[0], -1)
+    head = f"nonuniform List<{_TYPE[v.shape[1]]}> ".encode()
+    if fmt.binary:
+        return head + f"\n{v.shape[0]}\n(".encode() + np.ascontiguousarray(v, "<f8").tobytes() + b")"
+    body = "\n".join(_ascii_value(r) for r in v)
+    return head + f"\n{v.shape[0]}\n(\n{body}\n)\n".encode()
+
+
+def _boundary_field(mesh: Any, values: NDArray[np.float64], boundary: str, fmt: FoamFormat) -> bytes:
+    """The ``boundaryField`` dictionary: constraint types kept, other patches ``calculated`` with the
+    adjacent cells' values (or ``zeroGradient``)."""
+    out = [b"boundaryField\n{"]
     owner = mesh.owner
+    width = 1 if values.ndim == 1 else values.shape[1]
     for patch in mesh.boundary:
         ptype = str(patch["type"])
         name = str(patch["name"])
         if ptype == "processor" or ptype.startswith("processor"):
             raise ParameterError(f"patch {name} is a processor patch: write into the reconstructed case")
-        if ptype in _CONSTRAINT:
-            out[name] = {"type": ptype}
+        if ptype in _CONSTRAINT or boundary == "zeroGradient":
+            out.append(f"    {name}\n    {{\n        type            {ptype if ptype in _CONSTRAINT else boundary};"
+                       f"\n    }}".encode())
             continue
-        if boundary == "zeroGradient":
-            out[name] = {"type": "zeroGradient"}
-            continue
-        n = int(patch["nFaces"])
-        start = int(patch["startFace"])
+        n, start = int(patch["nFaces"]), int(patch["startFace"])
         if n == 0:
-            zero: Any = 0.0 if values.ndim == 1 else [0.0] * values.shape[1]
-            out[name] = {"type": "calculated", "value": zero}
+            value = ("uniform " + _ascii_value(np.zeros(width))).encode()
         else:
-            out[name] = {"type": "calculated", "value": np.ascontiguousarray(values[owner[start:start + n]])}
-    return out
+            value = _list_entry(values[owner[start:start + n]], fmt)
+        out.append(f"    {name}\n    {{\n        type            calculated;\n        value           ".encode()
+                   + value + b";\n    }")
+    out.append(b"}\n")
+    return b"\n".join(out)
+
+
+def field_file_bytes(cls: str, values: NDArray[np.float64], mesh: Any, dimensions: tuple[int, int, int],
+                     boundary: str, fmt: FoamFormat, location: str, name: str, note: str | None) -> bytes:
+    """The bytes of one vol*Field file as OpenFOAM lays it out (uncompressed)."""
+    hdr = [b"FoamFile\n{", b"    version     2.0;", f"    format      {'binary' if fmt.binary else 'ascii'};".encode(),
+           f"    class       {cls};".encode()]
+    if fmt.binary:
+        hdr.append(f'    arch        "{fmt.arch}";'.encode())
+    hdr += [f'    location    "{location}";'.encode(), f"    object      {name};".encode()]
+    if note:
+        hdr.append(f'    note        "{note}";'.encode())
+    m, length, t = dimensions
+    return (_BANNER + b"\n".join(hdr) + b"\n}\n// " + b"* " * 37 + b"//\n\n"
+            + f"dimensions      [{m} {length} {t} 0 0 0 0];\n\n".encode()
+            + b"internalField   " + _list_entry(values, fmt) + b";\n\n"
+            + _boundary_field(mesh, values, boundary, fmt)
+            + b"\n\n// " + b"*" * 73 + b" //\n")
 
 
 def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind: str = "auto",
                      dimensions: tuple[int, int, int] = (0, 0, 0), symmetric: bool = True,
-                     boundary: str = "calculated", note: str | None = None) -> Path:
-    """Write one vol*Field file atomically (foamlib); returns the path.
+                     boundary: str = "calculated", note: str | None = None,
+                     fmt: FoamFormat | None = None) -> Path:
+    """Write one vol*Field file atomically; returns the path written (``path.gz`` if compressed).
 
     Parameters
     ----------
@@ -157,9 +257,9 @@ def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind:
         Exponents of (mass, length, time).
     boundary:
         ``"calculated"`` (owner-cell values on ordinary patches) or ``"zeroGradient"``.
+    fmt:
+        Binary or ascii, compressed or not (default: ascii, uncompressed); see :func:`case_format`.
     """
-    from foamlib import DimensionSet, FoamFieldFile
-
     if boundary not in ("calculated", "zeroGradient"):
         raise ParameterError(f"boundary must be 'calculated' or 'zeroGradient', got {boundary!r}")
     path = Path(path)
@@ -168,19 +268,16 @@ def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind:
         raise ParameterError(f"{path.name}: {vals.shape[0]} values for a mesh of {mesh.n_cells} cells")
     if not np.all(np.isfinite(vals)):
         raise ParameterError(f"{path.name}: values must be finite (NaN/inf cannot be read by OpenFOAM)")
-    with atomic_path(path, suffix="") as tmp:
-        f = FoamFieldFile(tmp)
-        with f:
-            header: dict[str, Any] = {"version": 2.0, "format": "ascii", "class": cls,
-                                      "location": f'"{path.parent.name}"', "object": path.name}
-            if note:
-                header["note"] = f'"{note}"'
-            f["FoamFile"] = header
-            m, length, t = dimensions
-            f.dimensions = DimensionSet(mass=m, length=length, time=t)
-            f.internal_field = vals
-            f.boundary_field = _boundary_field(mesh, vals, boundary)
-    return path
+    fmt = fmt or FoamFormat()
+    plain = path.with_name(path.name.removesuffix(".gz"))
+    target, twin = (plain.with_name(plain.name + ".gz"), plain) if fmt.compress else \
+        (plain, plain.with_name(plain.name + ".gz"))
+    data = field_file_bytes(cls, vals, mesh, dimensions, boundary, fmt, plain.parent.name, plain.name, note)
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(gzip.compress(data, mtime=0) if fmt.compress else data)
+    if twin.is_file():  # OpenFOAM would read a stale plain NAME before NAME.gz (and demcg refuses both)
+        twin.unlink()
+    return target
 
 
 def write_openfoam(
@@ -195,7 +292,8 @@ def write_openfoam(
     extra: Mapping[str, NDArray[Any]] | None = None,
     with_se: bool = False,
 ) -> list[Path]:
-    """Write ``fields`` (on an OpenFOAMMesh) into the case's time directory; returns the files written.
+    """Write ``fields`` (on an OpenFOAMMesh) into the case's time directory, in the case's writeFormat and
+    writeCompression (:func:`case_format`); returns the files written.
 
     Parameters
     ----------
@@ -240,6 +338,7 @@ def write_openfoam(
             raise ParameterError("the fields have no time: give time=")
         time = fields.times[-1]
     tdir = time_directory(case_dir, time)
+    fmt = case_format(case_dir)
     sel = list(DEFAULT_FIELDS if names is None else names)
     bad = [n for n in sel if n not in FIELD_KIND]
     if bad:
@@ -252,7 +351,7 @@ def write_openfoam(
         a = np.asarray(fields[n], dtype=np.float64)
         out.append(write_foam_field(tdir / foam_name(n, suffix), a, mesh, kind=FIELD_KIND[n],
                                     dimensions=FOAM_DIMENSIONS[n], symmetric=symmetric, boundary=boundary,
-                                    note=note))
+                                    note=note, fmt=fmt))
     if with_se:
         for n in sel:
             if n not in fields.se:
@@ -260,10 +359,10 @@ def write_openfoam(
             se = np.nan_to_num(np.asarray(fields.se[n], dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
             out.append(write_foam_field(tdir / foam_name(f"{n}_se", suffix), se, mesh, kind=FIELD_KIND[n],
                                         dimensions=FOAM_DIMENSIONS[n], symmetric=symmetric, boundary=boundary,
-                                        note=note + " standard error"))
+                                        note=note + " standard error", fmt=fmt))
     for n, a in (extra or {}).items():
         arr = np.nan_to_num(np.asarray(a, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
         dims = FOAM_DIMENSIONS.get(n, (0, 0, 0))
         out.append(write_foam_field(tdir / foam_name(n, suffix), arr, mesh, dimensions=dims,
-                                    symmetric=symmetric, boundary=boundary, note=note))
+                                    symmetric=symmetric, boundary=boundary, note=note, fmt=fmt))
     return out
