@@ -198,6 +198,22 @@ def test_nested_binary_field_fields_equal_ascii() -> None:
     np.testing.assert_array_equal(read_list(a / "f", 3), read_list(c / "f", 3))
 
 
+def test_nested_binary_errors(tmp_path: Path) -> None:
+    """A truncated or corrupted nested binary list of lists (the real converted file, cut or poked)."""
+    src = FORMATS / "converted" / "0.06" / CLOUD / "collisionRecordsPairOrigIdOfOther"
+    p = tmp_path / "collisionRecordsPairOrigIdOfOther"
+    data = src.read_bytes()
+    p.write_bytes(data[: int(0.6 * len(data))])
+    with pytest.raises(InputError, match=r"sub-list \d+ is not 'k \(k x 4 bytes\)'.*truncated or corrupted"):
+        read_field_field(p, 1)
+    k = data.index(b"\n\n2\n(")  # a sub-list of 2 labels: claim 3
+    p.write_bytes(data[:k] + b"\n\n3\n(" + data[k + 5:])
+    with pytest.raises(InputError, match="sub-list"):
+        read_field_field(p, 1)
+    with pytest.raises(InputError, match="class labelFieldField holds 1 value"):
+        read_field_field(src, 3)
+
+
 def test_foamformatconvert_origid_refused() -> None:
     with pytest.raises(InputError, match=r"origId is -1 for all 200 parcels.*foamFormatConvert.*cannot be "
                                          r"matched") as ei:

@@ -117,6 +117,53 @@ def binary_body(rel: str) -> Callable[[Path], None]:
     return f
 
 
+def bsub(rel: str, old: bytes, new: bytes) -> Callable[[Path], None]:
+    """Replace the first occurrence of ``old`` by ``new`` in the raw bytes (binary files)."""
+    def f(root: Path) -> None:
+        p = root / rel
+        b = p.read_bytes()
+        assert old in b, f"{old!r} not in {rel}"
+        p.write_bytes(b.replace(old, new, 1))
+    return f
+
+
+def bpoke(rel: str, after: bytes, offset: int, data: bytes) -> Callable[[Path], None]:
+    """Overwrite bytes ``offset`` bytes after the first ``after`` (binary files: values, delimiters)."""
+    def f(root: Path) -> None:
+        p = root / rel
+        b = bytearray(p.read_bytes())
+        k = b.index(after) + len(after) + offset
+        b[k : k + len(data)] = data
+        p.write_bytes(bytes(b))
+    return f
+
+
+def bdrop_last(rel: str, n: int, itemsize: int) -> Callable[[Path], None]:
+    """A well-formed binary list one entry shorter: ``n-1`` in the count, the last entry's bytes removed."""
+    def f(root: Path) -> None:
+        p = root / rel
+        b = p.read_bytes()
+        k = b.index(f"\n{n}\n(".encode())
+        body = k + len(f"\n{n}\n(")
+        p.write_bytes(b[:k] + f"\n{n - 1}\n(".encode() + b[body : body + (n - 1) * itemsize] + b[body + n * itemsize:])
+    return f
+
+
+def bshift_offset(rel: str, n: int) -> Callable[[Path], None]:
+    """Move one start offset of a compact list of lists by one (still rising): the per-parcel record counts
+    change while the values stay, so they disagree with the other record files."""
+    def f(root: Path) -> None:
+        p = root / rel
+        b = bytearray(p.read_bytes())
+        k = b.index(f"\n{n + 1}\n(".encode()) + len(f"\n{n + 1}\n(")
+        o = np.frombuffer(bytes(b[k : k + 4 * (n + 1)]), "<i4").copy()
+        j = int(np.argmax((o[1:-1] > o[:-2]) & (o[1:-1] < o[2:]))) + 1  # strictly inside a rising run
+        o[j] -= 1
+        b[k : k + 4 * (n + 1)] = o.tobytes()
+        p.write_bytes(bytes(b))
+    return f
+
+
 def vtk(then: Callable[[Path], None] | None = None) -> Callable[[Path], None]:
     """Decompress the LIGGGHTS particle VTK file (the reader takes plain .vtk), then corrupt it."""
     def f(root: Path) -> None:
@@ -185,6 +232,13 @@ class Case:
 
 S, C = "openfoam/silo", "openfoam/cohesion"
 SC, CC = SILO_CLOUD, COH_CLOUD
+# the formats fixture: one 200-parcel run written by OpenFOAM v1912 in binary, ascii + writeCompression,
+# decomposed, foamFormatConvert'ed (tests/fixtures/openfoam/make_format_fixtures.py)
+B, BD, GZ, CV = "openfoam/formats/binary", "openfoam/formats/binary-decomposed", "openfoam/formats/ascii-gz", \
+    "openfoam/formats/converted"
+BC = "0.06/lagrangian/kinematicCloud"
+ARCH = b'"LSB;label=32;scalar=64"'
+NAN = np.array([np.nan]).tobytes()
 CASES: list[Case] = [
     # ---- OpenFOAM: missing / empty / truncated / partially written files
     Case("of-positions-missing", S, rm(f"{SC}/positions", f"{SC}/coordinates"), f"{SC}/positions", "missing"),
@@ -266,6 +320,50 @@ CASES: list[Case] = [
          "constant/polyMesh/boundary", "no faces|faces"),
     Case("of-cohesion-walldata-nan", C, sub(f"{CC}/collisionRecordsWallData", r"\(\(([-0-9.e+]+) ", "((inf "),
          f"{CC}/collisionRecordsWallData", "not finite"),
+    # ---- OpenFOAM writeFormat binary: truncated, sizes that disagree with the bytes, arch, bad values
+    Case("of-bin-U-truncated", B, cut_raw(f"{BC}/U", 0.6), f"{BC}/U", "truncated"),
+    Case("of-bin-positions-truncated", B, cut_raw(f"{BC}/positions", 0.5), f"{BC}/positions", "truncated"),
+    Case("of-bin-pairdata-truncated", B, cut_raw(f"{BC}/collisionRecordsPairData", 0.7),
+         f"{BC}/collisionRecordsPairData", "truncated"),
+    Case("of-bin-U-count-up", B, bsub(f"{BC}/U", b"\n200\n(", b"\n201\n("), f"{BC}/U", "201 entries.*disagree"),
+    Case("of-bin-d-count-down", B, bsub(f"{BC}/d", b"\n200\n(", b"\n199\n("), f"{BC}/d", "199 entries.*disagree"),
+    Case("of-bin-arch-unknown", B, bsub(f"{BC}/U", ARCH, b'"LSB;label=16;scalar=64"'), f"{BC}/U",
+         "arch 'LSB;label=16;scalar=64' is not understood"),
+    Case("of-bin-arch-scalar32-on-64-bit-data", B, bsub(f"{BC}/U", ARCH, b'"LSB;label=32;scalar=32"'), f"{BC}/U",
+         "arch LSB;label=32;scalar=32.*disagree"),
+    Case("of-bin-arch-label64-on-32-bit-data", B, bsub(f"{BC}/origId", ARCH, b'"LSB;label=64;scalar=64"'),
+         f"{BC}/origId", "arch LSB;label=64;scalar=64"),
+    Case("of-bin-U-nan", B, bpoke(f"{BC}/U", b"\n200\n(", 8 * 3 * 7 + 8, NAN), f"{BC}/U", "entry 7: value nan is not finite"),
+    Case("of-bin-positions-nan", B, bpoke(f"{BC}/positions", b"\n200\n(\n(", 0, NAN), f"{BC}/positions",
+         "entry 0: value nan is not finite"),
+    Case("of-bin-positions-record-corrupt", B, bpoke(f"{BC}/positions", b"\n200\n(\n(", 28, b"X"),
+         f"{BC}/positions", "record 0 of the binary cloud list"),
+    Case("of-bin-origId-lengths-disagree", B, bdrop_last(f"{BC}/origId", 200, 4), f"{BC}/origId",
+         "199 entries but the other cloud files have 200"),
+    Case("of-bin-pair-record-counts-disagree", B, bshift_offset(f"{BC}/collisionRecordsPairOrigIdOfOther", 200),
+         f"{BC}/collisionRecordsPairOrigIdOfOther", "record counts per parcel disagree"),
+    Case("of-bin-pair-offsets-corrupt", B, bpoke(f"{BC}/collisionRecordsPairData", b"\n201\n(", 20,
+                                                  np.array([10**6], "<i4").tobytes()),
+         f"{BC}/collisionRecordsPairData", "start offset .* inconsistent"),
+    Case("of-bin-format-ascii-over-binary-body", B, bsub(f"{BC}/U", b"format      binary;", b"format      ascii;"),
+         f"{BC}/U", "binary data where ASCII numbers are expected"),
+    Case("of-bin-faces-truncated", B, cut_raw("constant/polyMesh/faces", 0.5), "constant/polyMesh/faces",
+         "truncated"),
+    Case("of-bin-decomposed-coordinates-truncated", BD, cut_raw(f"processor0/{BC}/coordinates", 0.5),
+         f"processor0/{BC}/coordinates", "truncated"),
+    Case("of-bin-decomposed-processor-points-truncated", BD, cut_raw("processor1/constant/polyMesh/points", 0.6),
+         "processor1/constant/polyMesh/points", "truncated"),
+    Case("of-bin-foamFormatConvert-origId", CV, lambda r: None, f"{BC}/origId",
+         "origId is -1 for all 200 parcels, as v1912's foamFormatConvert"),
+    # ---- OpenFOAM writeCompression on (NAME.gz)
+    Case("of-gz-U-corrupt-bytes", GZ, flip_gz(f"{BC}/U.gz"), f"{BC}/U.gz", "cannot decompress"),
+    Case("of-gz-U-truncated-stream", GZ, cut_raw(f"{BC}/U.gz", 0.5), f"{BC}/U.gz", "cannot decompress"),
+    Case("of-gz-U-text-truncated", GZ, cut_text(f"{BC}/U.gz", 0.6), f"{BC}/U.gz", "truncated"),
+    Case("of-gz-U-and-plain-U-both", GZ, lambda r: (r / BC / "U").write_bytes(gzip.decompress((r / BC / "U.gz")
+                                                                                             .read_bytes())),
+         f"{BC}/U", "both U and U.gz exist"),
+    Case("of-gz-points-truncated", GZ, cut_raw("constant/polyMesh/points.gz", 0.5), "constant/polyMesh/points.gz",
+         "cannot decompress"),
     # ---- LAMMPS / LIGGGHTS
     Case("lmp-particle-dump-missing", "lammps", rm(LMP_P), LMP_P, "no such file", LMP_P),
     Case("lmp-gz-truncated", "lammps", cut_raw(LMP_P, 0.5), LMP_P, "gzip", LMP_P),

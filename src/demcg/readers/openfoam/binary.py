@@ -238,7 +238,7 @@ def read_cloud(data: bytes, pos: int, n_scalar: int, n_label: int, path: Path, a
     if bad.any():
         k = int(np.argmax(bad))
         raise InputError(path, f"record {k} of the binary cloud list is not '(' + {size} bytes + ')' (arch {arch}, "
-                               f"{n_scalar} scalars and {n_label} labels per parcel): the size, the data and the "
+                               f"{n_scalar} scalars and {n_label} label{'s' if n_label != 1 else ''} per parcel): the size, the data and the "
                                "arch disagree (corrupted file?)")
     end = _skip_ws(data, p0 + n * rec.itemsize)
     if data[end : end + 1] != b")":
