@@ -123,13 +123,13 @@ def build_binary(src: Path, copies: int, dst: Path) -> Path:
         cls = fl.header["class"]
         if cls.startswith("Cloud"):
             ns, nl = (3, 1) if f.name == "positions" else (4, 3)
-            a, _ = fb.read_cloud(fl.data, fl.start, ns, nl, f, arch)
+            sc, lb, _ = fb.read_cloud(fl.data, fl.start, ns, nl, f, arch)
             rec = np.dtype([("o", "u1"), ("s", arch.dtype("scalar"), (ns,)), ("l", arch.dtype("label"), (nl,)),
                             ("c", "u1"), ("nl", "u1")])
             r = np.zeros(n * copies, rec)
             r["o"], r["c"], r["nl"] = 40, 41, 10
-            r["s"] = np.tile(a[:, :ns], (copies, 1))
-            r["l"] = np.tile(a[:, ns:], (copies, 1))
+            r["s"] = np.tile(sc, (copies, 1))
+            r["l"] = np.tile(lb, (copies, 1))
             if f.name == "positions":
                 r["s"][:, 0] += shift * lx
             body = f"\n{n * copies}\n(\n".encode() + r.tobytes() + b")\n"
@@ -206,9 +206,10 @@ def main() -> None:
         for k, (w, cpu, nb) in best.items():
             print(f"{k:10s} {size[k] / 1e6:8.1f} {nb / 1e6:9.1f} {w:10.3f} {nb / 1e6 / w:7.0f} {cpu:7.3f} "
                   f"{nb / 1e6 / cpu:8.0f} {1e6 * w / (copies * n0):9.2f}")
-        wa, wb = best["ascii"][0], best["binary"][0]
-        print(f"binary / ascii: {best['binary'][2] / 1e6 / wb / (best['ascii'][2] / 1e6 / wa):.1f}x the MB/s, "
-              f"{wa / wb:.1f}x faster per parcel")
+        for i, what in ((0, "wall"), (1, "CPU")):
+            ta, tb = best["ascii"][i], best["binary"][i]
+            print(f"binary / ascii ({what}): {best['binary'][2] / tb / (best['ascii'][2] / ta):.1f}x the MB/s, "
+                  f"{ta / tb:.1f}x faster per parcel")
 
 
 if __name__ == "__main__":

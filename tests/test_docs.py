@@ -38,7 +38,7 @@ PENDING_API_MODULES = (
 # every other module of the package must have an entry on the API page
 INTERNAL_MODULES = re.compile(
     r"^demcg\.(__main__|_version|cli(\..*)?|engine|engine\.(?!sums$).*|analysis"
-    r"|readers\.openfoam\.(case|cloud|forces|lists|mesh))$"
+    r"|readers\.openfoam\.(binary|case|cloud|forces|lists|mesh))$"
 )
 
 

@@ -244,13 +244,13 @@ def reencode(src: Path, dst: Path, arch: fb.Arch) -> None:
     cls = fl.header["class"]
     if cls.startswith("Cloud"):
         ns, nl = (3, 1) if src.name == "positions" else (4, 3)
-        v, _ = fb.read_cloud(fl.data, fl.start, ns, nl, src, old)
+        sc, lb, _ = fb.read_cloud(fl.data, fl.start, ns, nl, src, old)
         rec = np.dtype([("o", "u1"), ("s", arch.dtype("scalar"), (ns,)), ("l", arch.dtype("label"), (nl,)),
                         ("c", "u1"), ("n", "u1")])
-        r = np.zeros(v.shape[0], rec)
+        r = np.zeros(sc.shape[0], rec)
         r["o"], r["c"], r["n"] = 40, 41, 10
-        r["s"], r["l"] = v[:, :ns], v[:, ns:]
-        body = f"\n{v.shape[0]}\n(\n".encode() + r.tobytes() + b")\n"
+        r["s"], r["l"] = sc, lb
+        body = f"\n{sc.shape[0]}\n(\n".encode() + r.tobytes() + b")\n"
     else:
         kind, width = fb.list_kind(cls, src)
         if "Compact" in cls:

@@ -23,12 +23,18 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
+
+if TYPE_CHECKING:
+    import mmap
+
+    Buffer = bytes | mmap.mmap
 
 __all__ = ["Arch", "parse_arch", "list_kind", "read_flat", "read_cloud", "read_compact", "read_nested"]
 
@@ -86,14 +92,14 @@ def list_kind(cls: str, path: Path) -> tuple[str, int]:
     raise InputError(path, f"class {cls!r}: binary lists of this type are not supported")
 
 
-def _skip_ws(data: bytes, pos: int) -> int:
+def _skip_ws(data: Buffer, pos: int) -> int:
     n = len(data)
     while pos < n and data[pos] in _WS:
         pos += 1
     return pos
 
 
-def _count(data: bytes, pos: int, path: Path, what: str) -> tuple[int, int]:
+def _count(data: Buffer, pos: int, path: Path, what: str) -> tuple[int, int]:
     """The list size at ``pos`` and the offset after it (and the white space that follows)."""
     m = _COUNT.match(data, pos)
     if m is None:
@@ -108,7 +114,7 @@ def _truncated(path: Path, what: str, need: int, have: int) -> InputError:
                             "the file is truncated (or still being written)")
 
 
-def read_flat(data: bytes, pos: int, dtype: np.dtype[np.generic], width: int, path: Path, arch: Arch,
+def read_flat(data: Buffer, pos: int, dtype: np.dtype[np.generic], width: int, path: Path, arch: Arch,
               what: str = "list") -> tuple[NDArray[np.generic], int]:
     """A flat binary list at ``pos``: (N, width) values (a read-only view of ``data``) and the end offset.
 
@@ -138,15 +144,13 @@ def read_flat(data: bytes, pos: int, dtype: np.dtype[np.generic], width: int, pa
     return a, end + 1
 
 
-def read_compact(data: bytes, pos: int, kind: str, width: int, path: Path, arch: Arch
+def read_compact(data: Buffer, pos: int, kind: str, width: int, path: Path, arch: Arch
                  ) -> tuple[NDArray[np.int64], NDArray[np.generic], int]:
     """A compact list of lists: per-entry counts (N,), flat values (M, width) and the end offset."""
     offs, pos = read_flat(data, pos, arch.dtype("label"), 1, path, arch, "list of start offsets")
     vals, pos = read_flat(data, pos, arch.dtype(kind), width, path, arch, "list of values")
-    o = offs[:, 0].astype(np.int64)
-    if o.size == 0:
-        o = np.zeros(1, np.int64)
-    d = np.diff(o)
+    o = offs[:, 0] if offs.shape[0] else np.zeros(1, arch.dtype("label"))
+    d = np.diff(o).astype(np.int64)
     if o[0] != 0 or (d.size and d.min() < 0) or o[-1] != vals.shape[0]:
         k = 0 if o[0] != 0 else (int(np.argmax(d < 0)) + 1 if d.size and d.min() < 0 else o.size - 1)
         raise InputError(path, f"start offset {k} ({int(o[k])}) of the compact list is inconsistent: the offsets "
@@ -192,7 +196,7 @@ def _walk_nested(buf: NDArray[np.uint8], pos: int, n: int, item: int) -> tuple[N
     return counts, starts, pos, 0
 
 
-def read_nested(data: bytes, pos: int, kind: str, width: int, path: Path, arch: Arch
+def read_nested(data: Buffer, pos: int, kind: str, width: int, path: Path, arch: Arch
                 ) -> tuple[NDArray[np.int64], NDArray[np.generic], int]:
     """A nested binary list of lists: per-entry counts (N,), flat values (M, width) and the end offset."""
     n, pos = _count(data, pos, path, "list of lists")
@@ -218,12 +222,13 @@ def read_nested(data: bytes, pos: int, kind: str, width: int, path: Path, arch: 
     return counts, vals, end + 1
 
 
-def read_cloud(data: bytes, pos: int, n_scalar: int, n_label: int, path: Path, arch: Arch
-               ) -> tuple[NDArray[np.float64], int]:
-    """``positions`` / ``coordinates`` records: (N, n_scalar + n_label) float64 values and the end offset."""
+def read_cloud(data: Buffer, pos: int, n_scalar: int, n_label: int, path: Path, arch: Arch
+               ) -> tuple[NDArray[np.float64], NDArray[np.int64], int]:
+    """``positions`` / ``coordinates`` records: (N, n_scalar) float64 and (N, n_label) int64 values (both
+    C-contiguous) and the end offset."""
     n, pos = _count(data, pos, path, "cloud list")
     if n == 0 and data[pos : pos + 1] != b"(":
-        return np.zeros((0, n_scalar + n_label)), pos
+        return np.zeros((0, n_scalar)), np.zeros((0, n_label), np.int64), pos
     if data[pos : pos + 1] != b"(":
         raise InputError(path, f"expected '(' after the size {n} of the binary cloud list")
     p0 = _skip_ws(data, pos + 1)
@@ -244,7 +249,4 @@ def read_cloud(data: bytes, pos: int, n_scalar: int, n_label: int, path: Path, a
     if data[end : end + 1] != b")":
         raise InputError(path, f"the binary cloud list of {n} records is not closed with ')' after the last one: "
                                "the count and the data disagree (corrupted or truncated file?)")
-    out = np.empty((n, n_scalar + n_label))
-    out[:, :n_scalar] = r["s"]
-    out[:, n_scalar:] = r["l"]
-    return out, end + 1
+    return r["s"].astype(np.float64), r["l"].astype(np.int64), end + 1

@@ -20,6 +20,7 @@ from .lists import (
     exists,
     find,
     open_list,
+    parse_cloud_body,
     parse_field_field_body,
     parse_list_body,
     read_field_field,
@@ -82,8 +83,8 @@ class RawCloud:
         return 0.1 * self.mass * self.d**2
 
 
-def _per_parcel(cdir: Path, name: str, width: int, n: int | None, required: bool, counter: list[int]
-                ) -> FloatArray | None:
+def _per_parcel(cdir: Path, name: str, width: int, n: int | None, required: bool, counter: list[int],
+                labels: bool = False) -> NDArray[Any] | None:
     p = cdir / name
     if not exists(p):
         if required:
@@ -94,7 +95,7 @@ def _per_parcel(cdir: Path, name: str, width: int, n: int | None, required: bool
     counter[0] += fl.nbytes
     if n is not None and fl.uniform and fl.count != n:  # check before expanding N{v}
         raise InputError(p, f"has {fl.count} entries but the other cloud files have {n}")
-    a = parse_list_body(fl, width)
+    a = parse_list_body(fl, width, labels)
     if n is not None and a.shape[0] != n:
         raise InputError(p, f"has {a.shape[0]} entries but the other cloud files have {n}")
     return a
@@ -135,26 +136,23 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
                 "pair_proc": zi, "pair_id": zi, "pair_xi": z3, "wall_counts": zi, "wall_prel": z3,
                 "wall_xi": z3, "nbytes": 0}
     if exists(cdir / "positions"):
-        pos = _per_parcel(cdir, "positions", 4, None, True, counter)
-        assert pos is not None
-        x = np.ascontiguousarray(pos[:, :3])
+        x, _ = _cloud_file(cdir / "positions", 4, counter)
     elif exists(cdir / "coordinates"):
-        co = _per_parcel(cdir, "coordinates", 7, None, True, counter)
-        assert co is not None
-        x = _coordinates_to_positions(case, time_dir, _real(cdir / "coordinates"), co)
+        bary, labels = _cloud_file(cdir / "coordinates", 7, counter)
+        x = _coordinates_to_positions(case, time_dir, _real(cdir / "coordinates"), bary, labels)
     else:
         raise InputError(cdir / "positions", "file is missing (and no coordinates file either)")
     n = x.shape[0]
 
-    def get(name: str, width: int = 1, required: bool = True) -> FloatArray | None:
-        return _per_parcel(cdir, name, width, n, required, counter)
+    def get(name: str, width: int = 1, required: bool = True, labels: bool = False) -> NDArray[Any] | None:
+        return _per_parcel(cdir, name, width, n, required, counter, labels)
 
     out: dict[str, Any] = {"x": x, "n": n}
-    oid = get("origId")
+    oid = get("origId", labels=True)
     assert oid is not None
     _check_orig_id(oid[:, 0], cdir)
     out["orig_id"] = as_labels(oid[:, 0], _real(cdir / "origId"), "origId")
-    op = get("origProcId", required=False)
+    op = get("origProcId", required=False, labels=True)
     out["orig_proc"] = np.zeros(n, np.int64) if op is None else as_labels(op[:, 0], _real(cdir / "origProcId"),
                                                                            "origProcId")
     d = get("d")
@@ -182,14 +180,14 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
     out["f"] = get("f", 3, required=False)
     out["torque"] = get("torque", 3, required=False)
 
-    def ff(name: str, width: int) -> tuple[IntArray, FloatArray] | None:
+    def ff(name: str, width: int) -> tuple[IntArray, NDArray[Any]] | None:
         p = cdir / name
         if not exists(p):
             return None
         fl = open_list(p)
         p = fl.path
         counter[0] += fl.nbytes
-        c, v = parse_field_field_body(fl, width)
+        c, v = parse_field_field_body(fl, width, labels=width == 1)
         if c.size != n:
             raise InputError(p, f"has {c.size} entries but the other cloud files have {n}")
         return c, v
@@ -230,7 +228,15 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
     return out
 
 
-def _coordinates_to_positions(case: FoamCase, time_dir: Path, path: Path, co: FloatArray) -> FloatArray:
+def _cloud_file(p: Path, width: int, counter: list[int]) -> tuple[FloatArray, NDArray[Any]]:
+    """Scalars and labels of a ``positions`` / ``coordinates`` file (see :func:`.lists.parse_cloud_body`)."""
+    fl = open_list(p)
+    counter[0] += fl.nbytes
+    return parse_cloud_body(fl, width)
+
+
+def _coordinates_to_positions(case: FoamCase, time_dir: Path, path: Path, bary: FloatArray, labels: NDArray[Any]
+                              ) -> FloatArray:
     """Cartesian positions from barycentric coordinates via the mesh's tet decomposition."""
     hint = ("set InfoSwitches { writeLagrangianPositions 1; } in system/controlDict and rerun "
             "(or write positions with the OpenFOAM tools)")
@@ -240,8 +246,8 @@ def _coordinates_to_positions(case: FoamCase, time_dir: Path, path: Path, co: Fl
             raise InputError(path, f"the mesh changes with time; cannot convert coordinates: {hint}")
         if np.any(mesh.tet_base_points < 0):
             raise InputError(path, f"mesh has faces without a valid tet base point; cannot convert coordinates: {hint}")
-        return mesh.barycentric_to_points(co[:, :4], co[:, 4].astype(np.int64), co[:, 5].astype(np.int64),
-                                          co[:, 6].astype(np.int64))
+        lab = labels.astype(np.int64)
+        return mesh.barycentric_to_points(bary, lab[:, 0], lab[:, 1], lab[:, 2])
     except InputError as exc:
         if "writeLagrangianPositions" in str(exc):
             raise

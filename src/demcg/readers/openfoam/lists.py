@@ -22,11 +22,14 @@ All numbers are parsed with correct rounding (``strtod``), so values are bit-ide
 from __future__ import annotations
 
 import gzip
+import mmap
+import os
 import re
 import warnings
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
@@ -45,6 +48,7 @@ __all__ = [
     "read_list",
     "read_field_field",
     "parse_list_body",
+    "parse_cloud_body",
     "parse_field_field_body",
 ]
 
@@ -54,6 +58,9 @@ _STRIP_FF = bytes.maketrans(b"()}", b"   ")
 _HEADER_KV = re.compile(rb'^\s*(\w+)\s+((?:"[^"]*"|[^;"])*);', re.M)  # a quoted value may hold ';' (arch)
 _COUNT_RE = re.compile(rb"(\d+)\s*([({])")
 MAX_COUNT = 2**31 - 1  # OpenFOAM labels are 32-bit
+MMAP_MIN = 1 << 20  # uncompressed binary files from this size are mapped, not copied into memory
+_HEAD = 1 << 14  # bytes read to find the header (and the format) of a file before mapping it
+Buffer = bytes | mmap.mmap
 _TEXT = bytes(range(32, 127)) + b"\t\n\r\f\v"  # bytes an ASCII list may hold
 
 
@@ -69,7 +76,8 @@ class FoamListFile:
     uniform: True for the ``N{value}`` form.
     body: the bytes between the outer parentheses (or braces) of the list (ASCII only).
     body_line: 1-based line number of the first byte of ``body`` in the file.
-    data: binary files: the whole (decompressed) file; the list starts at ``start``.
+    data: binary files: the whole (decompressed) file, or a read-only memory map of a large uncompressed
+        one; the list starts at ``start``.
     """
 
     path: Path
@@ -78,7 +86,7 @@ class FoamListFile:
     uniform: bool
     body: bytes
     body_line: int = 1
-    data: bytes | None = None
+    data: Buffer | None = None
     start: int = 0
 
     @property
@@ -91,17 +99,17 @@ class FoamListFile:
         return len(self.data) - self.start if self.data is not None else len(self.body)
 
 
-def _skip_comments(data: bytes, pos: int) -> int:
+def _skip_comments(data: Buffer, pos: int) -> int:
     """Index of the first byte at or after ``pos`` that is neither white space nor a comment."""
     n = len(data)
     while pos < n:
         c = data[pos : pos + 1]
         if c.isspace():
             pos += 1
-        elif data.startswith(b"//", pos):
+        elif data[pos : pos + 2] == b"//":
             e = data.find(b"\n", pos)
             pos = n if e < 0 else e + 1
-        elif data.startswith(b"/*", pos):
+        elif data[pos : pos + 2] == b"/*":
             e = data.find(b"*/", pos + 2)
             pos = n if e < 0 else e + 2
         else:
@@ -167,9 +175,35 @@ def read_bytes(path: Path) -> tuple[Path, bytes]:
     return p, data
 
 
+def _mapped_binary(path: Path) -> FoamListFile | None:
+    """A large uncompressed binary file as a read-only memory map (no copy of its bytes), else None."""
+    p = find(path)
+    if p is None or p.suffix == ".gz":
+        return None
+    try:
+        with open(p, "rb") as fh:
+            if os.fstat(fh.fileno()).st_size < MMAP_MIN:
+                return None
+            head = fh.read(_HEAD)
+            try:
+                hdr, pos = read_header(head, p)
+            except InputError:
+                return None
+            if hdr.get("format") != "binary":
+                return None
+            data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+    except OSError:
+        return None
+    pos = _skip_comments(data, pos)
+    return FoamListFile(p, hdr, -1, False, b"", head.count(b"\n", 0, pos) + 1, data, pos)
+
+
 def open_list(path: Path) -> FoamListFile:
     """Read ``path`` (or ``path.gz``) and split it into header, count and list body (no number conversion
-    yet); binary files keep their bytes for :mod:`.binary`."""
+    yet); binary files keep their bytes (large uncompressed ones mapped) for :mod:`.binary`."""
+    mapped = _mapped_binary(path)
+    if mapped is not None:
+        return mapped
     path, data = read_bytes(path)
     if not data or data.isspace():
         raise InputError(path, "file is empty (still being written?)")
@@ -305,8 +339,9 @@ def _binary_kind(f: FoamListFile, width: int) -> str:
     return kind
 
 
-def _binary_list(f: FoamListFile, width: int) -> NDArray[np.float64]:
-    """(N, width) float64 values of a binary flat list or cloud positions file."""
+def _binary_list(f: FoamListFile, width: int, labels: bool = False) -> NDArray[np.float64] | NDArray[np.int64]:
+    """(N, width) float64 values of a binary flat list or cloud positions file (int64 for a label list
+    with ``labels``)."""
     assert f.data is not None
     arch = _bin.parse_arch(f.header, f.path)
     cls = f.header.get("class", "")
@@ -314,41 +349,62 @@ def _binary_list(f: FoamListFile, width: int) -> NDArray[np.float64]:
         layout = _CLOUD_LAYOUT.get(width)
         if layout is None:
             raise InputError(f.path, f"class {cls}: a cloud file read as {width} values per parcel")
-        a, end = _bin.read_cloud(f.data, f.start, layout[0], layout[1], f.path, arch)
-        _finite(a[:, : layout[0]], f)
-    else:
-        kind = _binary_kind(f, width)
-        raw, end = _bin.read_flat(f.data, f.start, arch.dtype(kind), width, f.path, arch)
-        a = raw.astype(np.float64)
-        if kind == "scalar":
-            _finite(a, f)
+        sc, lb = parse_cloud_body(f, width)
+        return np.hstack([sc, lb])
+    kind = _binary_kind(f, width)
+    raw, end = _bin.read_flat(f.data, f.start, arch.dtype(kind), width, f.path, arch)
     _check_tail(f, end)
-    return a
+    if kind == "label":
+        return raw.astype(np.int64) if labels else raw.astype(np.float64)
+    return _finite(raw.astype(np.float64), f)
 
 
-def _binary_field_field(f: FoamListFile, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """Counts and flat float64 values of a binary list of lists (compact or nested)."""
+def parse_cloud_body(f: FoamListFile, width: int) -> tuple[NDArray[np.float64], NDArray[Any]]:
+    """A ``positions`` (``width`` 4) or ``coordinates`` (7) file: its scalars (N, 3 or 4) as a C-contiguous
+    float64 array and its labels (N, 1 or 3; int64 from binary files, float64 from ASCII ones)."""
+    layout = _CLOUD_LAYOUT.get(width)
+    if layout is None:
+        raise InputError(f.path, f"a cloud file read as {width} values per parcel")
+    if not f.binary:
+        a = parse_list_body(f, width)
+        return np.ascontiguousarray(a[:, : layout[0]]), a[:, layout[0]:]
+    assert f.data is not None
+    cls = f.header.get("class", "")
+    if not cls.startswith("Cloud"):
+        raise InputError(f.path, f"class {cls} is not a cloud positions file (Cloud<...>)")
+    sc, lb, end = _bin.read_cloud(f.data, f.start, layout[0], layout[1], f.path, _bin.parse_arch(f.header, f.path))
+    _check_tail(f, end)
+    return _finite(sc, f), lb
+
+
+def _binary_field_field(f: FoamListFile, width: int, labels: bool = False
+                        ) -> tuple[NDArray[np.int64], NDArray[np.float64] | NDArray[np.int64]]:
+    """Counts and flat float64 values of a binary list of lists (compact or nested; int64 values for
+    labels with ``labels``)."""
     assert f.data is not None
     arch = _bin.parse_arch(f.header, f.path)
     kind = _binary_kind(f, width)
     read = _bin.read_compact if "Compact" in f.header.get("class", "") else _bin.read_nested
     counts, raw, end = read(f.data, f.start, kind, width, f.path, arch)
     _check_tail(f, end)
+    if kind == "label" and labels:
+        return counts, raw.astype(np.int64)
     vals = raw.astype(np.float64)
     if kind == "scalar":
         _finite(vals, f)
-    return counts.astype(np.int64), vals
+    return counts, vals
 
 
-def parse_list_body(f: FoamListFile, width: int) -> NDArray[np.float64]:
+def parse_list_body(f: FoamListFile, width: int, labels: bool = False) -> NDArray[Any]:
     """Numbers of a flat list with ``width`` numbers per entry, shape (N, width).
 
     ``width`` is 1 for scalar/label fields, 3 for vectors, 4 for ``positions`` lines
     ``(x y z) celli`` and 7 for ``coordinates`` lines ``(b0 b1 b2 b3) celli tetFacei tetPti``.
-    Binary files are decoded by their class and arch (labels come back as exact float64).
+    Binary files are decoded by their class and arch (labels come back as exact float64, or as int64 with
+    ``labels``: then pass them to :func:`as_labels`, which takes either).
     """
     if f.binary:
-        return _binary_list(f, width)
+        return _binary_list(f, width, labels)
     arr = _numbers(f, _STRIP)
     if not np.all(np.isfinite(arr)):
         raise _nonfinite(f)
@@ -363,10 +419,19 @@ def parse_list_body(f: FoamListFile, width: int) -> NDArray[np.float64]:
     return arr.reshape(n, width)
 
 
-def as_labels(a: NDArray[np.float64], path: Path, what: str = "label", minimum: int = 0) -> NDArray[np.int64]:
-    """``a`` as int64 labels; raise :class:`InputError` (naming ``path`` and the entry) if an entry is not
-    an integer in ``[minimum, 2^31)``."""
+def as_labels(a: NDArray[Any], path: Path, what: str = "label", minimum: int = 0) -> NDArray[np.int64]:
+    """``a`` (float or integer) as int64 labels; raise :class:`InputError` (naming ``path`` and the entry)
+    if an entry is not an integer in ``[minimum, 2^31)``."""
     flat = a.reshape(-1)
+    if flat.dtype.kind in "iu":
+        bad = (flat < minimum) | (flat > MAX_COUNT) if flat.size and (flat.min() < minimum or flat.max() > MAX_COUNT) \
+            else None
+        if bad is not None:
+            k = int(np.argmax(bad))
+            row = k // (a.shape[1] if a.ndim == 2 else 1)
+            raise InputError(path, f"entry {row}: {what} {int(flat[k])} is not an integer >= {minimum} "
+                                   f"(and < 2^31)")
+        return a.astype(np.int64, copy=False)
     with np.errstate(invalid="ignore"):
         ints = flat.astype(np.int64)
     if flat.size and np.array_equal(ints, flat) and ints.min() >= minimum and ints.max() <= MAX_COUNT:
@@ -436,12 +501,13 @@ def _walk(tok: NDArray[np.float64], n: int, width: int) -> tuple[NDArray[np.int6
     return counts, vals, 0
 
 
-def parse_field_field_body(f: FoamListFile, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+def parse_field_field_body(f: FoamListFile, width: int, labels: bool = False
+                           ) -> tuple[NDArray[np.int64], NDArray[Any]]:
     """Counts (N,) and flattened values (sum counts, width) of a ``labelFieldField`` /
     ``vectorFieldField`` list (``width`` 1 or 3); binary files also in the compact form
     (``labelFieldCompactField``, ``faceCompactList``: start offsets, then the flat values)."""
     if f.binary:
-        return _binary_field_field(f, width)
+        return _binary_field_field(f, width, labels)
     tb = f.body.replace(b"{", b" nan ").translate(_STRIP_FF)
     tok = _fromstring(tb, f) if tb.strip() else np.zeros(0)
     # 'nan' marks a uniform sub-list 'k{v}'; any other nan or inf is bad data
