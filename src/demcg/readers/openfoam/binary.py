@@ -23,18 +23,12 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
-
-if TYPE_CHECKING:
-    import mmap
-
-    Buffer = bytes | mmap.mmap
 
 __all__ = ["Arch", "parse_arch", "list_kind", "read_flat", "read_cloud", "read_compact", "read_nested"]
 
@@ -92,14 +86,14 @@ def list_kind(cls: str, path: Path) -> tuple[str, int]:
     raise InputError(path, f"class {cls!r}: binary lists of this type are not supported")
 
 
-def _skip_ws(data: Buffer, pos: int) -> int:
+def _skip_ws(data: bytes, pos: int) -> int:
     n = len(data)
     while pos < n and data[pos] in _WS:
         pos += 1
     return pos
 
 
-def _count(data: Buffer, pos: int, path: Path, what: str) -> tuple[int, int]:
+def _count(data: bytes, pos: int, path: Path, what: str) -> tuple[int, int]:
     """The list size at ``pos`` and the offset after it (and the white space that follows)."""
     m = _COUNT.match(data, pos)
     if m is None:
@@ -114,7 +108,7 @@ def _truncated(path: Path, what: str, need: int, have: int) -> InputError:
                             "the file is truncated (or still being written)")
 
 
-def read_flat(data: Buffer, pos: int, dtype: np.dtype[np.generic], width: int, path: Path, arch: Arch,
+def read_flat(data: bytes, pos: int, dtype: np.dtype[np.generic], width: int, path: Path, arch: Arch,
               what: str = "list") -> tuple[NDArray[np.generic], int]:
     """A flat binary list at ``pos``: (N, width) values (a read-only view of ``data``) and the end offset.
 
@@ -144,7 +138,7 @@ def read_flat(data: Buffer, pos: int, dtype: np.dtype[np.generic], width: int, p
     return a, end + 1
 
 
-def read_compact(data: Buffer, pos: int, kind: str, width: int, path: Path, arch: Arch
+def read_compact(data: bytes, pos: int, kind: str, width: int, path: Path, arch: Arch
                  ) -> tuple[NDArray[np.int64], NDArray[np.generic], int]:
     """A compact list of lists: per-entry counts (N,), flat values (M, width) and the end offset."""
     offs, pos = read_flat(data, pos, arch.dtype("label"), 1, path, arch, "list of start offsets")
@@ -196,7 +190,7 @@ def _walk_nested(buf: NDArray[np.uint8], pos: int, n: int, item: int) -> tuple[N
     return counts, starts, pos, 0
 
 
-def read_nested(data: Buffer, pos: int, kind: str, width: int, path: Path, arch: Arch
+def read_nested(data: bytes, pos: int, kind: str, width: int, path: Path, arch: Arch
                 ) -> tuple[NDArray[np.int64], NDArray[np.generic], int]:
     """A nested binary list of lists: per-entry counts (N,), flat values (M, width) and the end offset."""
     n, pos = _count(data, pos, path, "list of lists")
@@ -222,7 +216,7 @@ def read_nested(data: Buffer, pos: int, kind: str, width: int, path: Path, arch:
     return counts, vals, end + 1
 
 
-def read_cloud(data: Buffer, pos: int, n_scalar: int, n_label: int, path: Path, arch: Arch
+def read_cloud(data: bytes, pos: int, n_scalar: int, n_label: int, path: Path, arch: Arch
                ) -> tuple[NDArray[np.float64], NDArray[np.int64], int]:
     """``positions`` / ``coordinates`` records: (N, n_scalar) float64 and (N, n_label) int64 values (both
     C-contiguous) and the end offset."""

@@ -22,8 +22,6 @@ All numbers are parsed with correct rounding (``strtod``), so values are bit-ide
 from __future__ import annotations
 
 import gzip
-import mmap
-import os
 import re
 import warnings
 import zlib
@@ -58,9 +56,6 @@ _STRIP_FF = bytes.maketrans(b"()}", b"   ")
 _HEADER_KV = re.compile(rb'^\s*(\w+)\s+((?:"[^"]*"|[^;"])*);', re.M)  # a quoted value may hold ';' (arch)
 _COUNT_RE = re.compile(rb"(\d+)\s*([({])")
 MAX_COUNT = 2**31 - 1  # OpenFOAM labels are 32-bit
-MMAP_MIN = 1 << 20  # uncompressed binary files from this size are mapped, not copied into memory
-_HEAD = 1 << 14  # bytes read to find the header (and the format) of a file before mapping it
-Buffer = bytes | mmap.mmap
 _TEXT = bytes(range(32, 127)) + b"\t\n\r\f\v"  # bytes an ASCII list may hold
 
 
@@ -76,8 +71,7 @@ class FoamListFile:
     uniform: True for the ``N{value}`` form.
     body: the bytes between the outer parentheses (or braces) of the list (ASCII only).
     body_line: 1-based line number of the first byte of ``body`` in the file.
-    data: binary files: the whole (decompressed) file, or a read-only memory map of a large uncompressed
-        one; the list starts at ``start``.
+    data: binary files: the whole (decompressed) file; the list starts at ``start``.
     """
 
     path: Path
@@ -86,7 +80,7 @@ class FoamListFile:
     uniform: bool
     body: bytes
     body_line: int = 1
-    data: Buffer | None = None
+    data: bytes | None = None
     start: int = 0
 
     @property
@@ -99,7 +93,7 @@ class FoamListFile:
         return len(self.data) - self.start if self.data is not None else len(self.body)
 
 
-def _skip_comments(data: Buffer, pos: int) -> int:
+def _skip_comments(data: bytes, pos: int) -> int:
     """Index of the first byte at or after ``pos`` that is neither white space nor a comment."""
     n = len(data)
     while pos < n:
@@ -175,35 +169,9 @@ def read_bytes(path: Path) -> tuple[Path, bytes]:
     return p, data
 
 
-def _mapped_binary(path: Path) -> FoamListFile | None:
-    """A large uncompressed binary file as a read-only memory map (no copy of its bytes), else None."""
-    p = find(path)
-    if p is None or p.suffix == ".gz":
-        return None
-    try:
-        with open(p, "rb") as fh:
-            if os.fstat(fh.fileno()).st_size < MMAP_MIN:
-                return None
-            head = fh.read(_HEAD)
-            try:
-                hdr, pos = read_header(head, p)
-            except InputError:
-                return None
-            if hdr.get("format") != "binary":
-                return None
-            data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
-    except OSError:
-        return None
-    pos = _skip_comments(data, pos)
-    return FoamListFile(p, hdr, -1, False, b"", head.count(b"\n", 0, pos) + 1, data, pos)
-
-
 def open_list(path: Path) -> FoamListFile:
     """Read ``path`` (or ``path.gz``) and split it into header, count and list body (no number conversion
-    yet); binary files keep their bytes (large uncompressed ones mapped) for :mod:`.binary`."""
-    mapped = _mapped_binary(path)
-    if mapped is not None:
-        return mapped
+    yet); binary files keep their bytes for :mod:`.binary`."""
     path, data = read_bytes(path)
     if not data or data.isspace():
         raise InputError(path, "file is empty (still being written?)")
