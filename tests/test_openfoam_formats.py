@@ -111,8 +111,12 @@ def _cg(s: demcg.Snapshot, bounds: np.ndarray) -> dict[str, np.ndarray]:
     return {k: np.asarray(f[k], dtype=float) for k in FIELDS}
 
 
-def compare(ref: demcg.Snapshot, s: demcg.Snapshot) -> dict[str, float]:
+Reference = tuple[demcg.Snapshot, dict[str, np.ndarray]]  # the serial ASCII snapshot and its fields
+
+
+def compare(reference: Reference, s: demcg.Snapshot) -> dict[str, float]:
     """Max relative differences (to the reference's maximum) of everything a snapshot holds."""
+    ref, ca = reference
     oa, ob = np.argsort(ref.particles.id), np.argsort(s.particles.id)
     assert np.array_equal(ref.particles.id[oa], s.particles.id[ob])
     out = {name: _rel(getattr(ref.particles, name)[oa], getattr(s.particles, name)[ob]) for name in PARTICLE_ARRAYS}
@@ -124,19 +128,27 @@ def compare(ref: demcg.Snapshot, s: demcg.Snapshot) -> dict[str, float]:
     assert ref.walls.n == s.walls.n
     ids = sorted(wa)
     out["wall forces"] = _rel(np.array([wa[k] for k in ids]), np.array([wb[k] for k in ids]))
-    ca, cb = _cg(ref, ref.bounds), _cg(s, ref.bounds)
+    cb = _cg(s, ref.bounds)
     for k in FIELDS:
         out[f"cg {k}"] = _rel(ca[k], cb[k])
     out["time"] = abs(ref.time - s.time) / ref.time
     return out
 
 
+def references() -> dict[float, Reference]:
+    out = {}
+    for t in TIMES:
+        s = demcg.read(FORMATS / "ascii", time=t)
+        out[t] = (s, _cg(s, s.bounds))
+    return out
+
+
 @pytest.fixture(scope="module")
-def reference() -> dict[float, demcg.Snapshot]:
-    return {t: demcg.read(FORMATS / "ascii", time=t) for t in TIMES}
+def reference() -> dict[float, Reference]:
+    return references()
 
 
-def row(name: str, t: float, tmp: Path, reference: dict[float, demcg.Snapshot]) -> dict[str, float]:
+def row(name: str, t: float, tmp: Path, reference: dict[float, Reference]) -> dict[str, float]:
     """One row of the equality table: forces vs f (the variant's own) and everything vs the ASCII original."""
     case = VARIANTS[name](tmp)
     chk = of.check_forces(case, t)
@@ -151,7 +163,7 @@ def row(name: str, t: float, tmp: Path, reference: dict[float, demcg.Snapshot]) 
 @pytest.mark.parametrize("t", TIMES)
 @pytest.mark.parametrize("name", list(VARIANTS))
 def test_equality_table(name: str, t: float, tmp_path_factory: pytest.TempPathFactory,
-                        reference: dict[float, demcg.Snapshot]) -> None:
+                        reference: dict[float, Reference]) -> None:
     r = row(name, t, tmp_path_factory.getbasetemp(), reference)
     assert r["forces vs f"] <= TOL and r["torques vs torque"] <= TOL, r
     bad = {k: v for k, v in r.items() if v > TOL}
@@ -176,7 +188,7 @@ def test_binary_and_compressed_are_really_what_they_claim() -> None:
     assert of.FoamCase(dec).decomposed and len(of.FoamCase(dec).processors) == 4
 
 
-def test_decomposed_coordinates_equal_serial_positions(reference: dict[float, demcg.Snapshot]) -> None:
+def test_decomposed_coordinates_equal_serial_positions() -> None:
     """Processor clouds hold only barycentric coordinates (binary), converted on the binary processor meshes."""
     for t in TIMES:
         s = demcg.read(FORMATS / "binary-decomposed", time=t)
@@ -320,7 +332,7 @@ def test_binary_uniform_and_empty_lists(tmp_path: Path) -> None:
 
 def equality_table(tmp: Path) -> str:
     """The table as text: one line per variant and time, the largest relative difference of each kind."""
-    ref = {t: demcg.read(FORMATS / "ascii", time=t) for t in TIMES}
+    ref = references()
     lines = [f"{'variant':32s} {'t':>5s} {'forces vs f':>11s} {'particles':>9s} {'pair f':>8s} {'wall f':>8s} "
              f"{'cg fields':>9s}   (max relative difference; fields vs the serial ASCII original)"]
     for name in VARIANTS:

@@ -1,5 +1,6 @@
-"""OpenFOAM reader: ``icoUncoupledKinematicParcelFoam`` / ``basicKinematicCollidingCloud`` output (v1912
-ASCII; v2312 has the same layout apart from ``positions``), serial or decomposed (``processor*/``).
+"""OpenFOAM reader: ``icoUncoupledKinematicParcelFoam`` / ``basicKinematicCollidingCloud`` output (v1912;
+v2312 has the same layout apart from ``positions``), ``writeFormat`` ascii or binary, plain or gzipped
+(``writeCompression on``), serial, decomposed (``processor*/``) or reconstructed.
 
 The pair and wall contact forces are not written by OpenFOAM; they are recovered exactly from the
 collision records (tangential overlaps, wall contact vectors), the written state and the model
