@@ -209,7 +209,8 @@ def test_writes_in_the_case_format(variant: str, binary: bool, compress: bool, t
 
     from foamlib import FoamFieldFile
 
-    from demcg.writers.openfoam import case_format
+    from demcg.errors import OutputError
+    from demcg.writers.openfoam import FoamFormat, case_format
 
     case = shutil.copytree(FORMATS / variant, tmp_path / "c")
     cd = case / "system" / "controlDict"
@@ -217,10 +218,18 @@ def test_writes_in_the_case_format(variant: str, binary: bool, compress: bool, t
                          cd.read_text(), flags=re.M))
     fmt = case_format(case)
     assert (fmt.binary, fmt.compress, fmt.arch) == (binary, compress, "LSB;label=32;scalar=64")
-    stale = case / "0.06" / ("U.cg" if compress else "U.cg.gz")
-    stale.write_bytes(b"stale")
     mesh = OpenFOAMMesh(case)
     f = demcg.coarse_grain(demcg.read(case, time=0.06), mesh, Heaviside())
+    # a twin demcg did not write is left alone: refused before anything is written
+    stale = case / "0.06" / ("U.cg" if compress else "U.cg.gz")
+    stale.write_bytes(b"someone else's file")
+    with pytest.raises(OutputError, match="exists and was not written by demcg"):
+        write_openfoam(f, names=["rho", "u", "sigma"])
+    assert not (case / "0.06" / "rho.cg").exists() and not (case / "0.06" / "rho.cg.gz").exists()
+    # demcg's own earlier output in the other compression is replaced
+    stale.unlink()
+    write_foam_field(stale, f["u"], mesh, fmt=FoamFormat(binary, not compress))
+    assert stale.is_file()
     paths = write_openfoam(f, names=["rho", "u", "sigma"])
     assert [p.name for p in paths] == [n + (".gz" if compress else "") for n in ("rho.cg", "U.cg", "sigma.cg")]
     assert not stale.exists()

@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError, ParameterError
-from .atomic import atomic_path
+from .atomic import atomic_path, check_target, mark
 
 if TYPE_CHECKING:
     from ..fields import Fields
@@ -173,7 +173,7 @@ def _values(kind: str, a: NDArray[Any], symmetric: bool) -> tuple[str, NDArray[n
 
 _TYPE = {1: "scalar", 3: "vector", 6: "symmTensor", 9: "tensor"}
 _BANNER = b"""/*--------------------------------*- C++ -*----------------------------------*\\
-  written by demcg (coarse-grained DEM fields)
+  coarse-grained DEM fields
 \\*---------------------------------------------------------------------------*/
 """
 
@@ -226,15 +226,22 @@ def field_file_bytes(cls: str, values: NDArray[np.float64], mesh: Any, dimension
            f"    class       {cls};".encode()]
     if fmt.binary:
         hdr.append(f'    arch        "{fmt.arch}";'.encode())
-    hdr += [f'    location    "{location}";'.encode(), f"    object      {name};".encode()]
-    if note:
-        hdr.append(f'    note        "{note}";'.encode())
+    hdr += [f'    location    "{location}";'.encode(), f"    object      {name};".encode(),
+            f'    note        "{mark()}{"; " + note if note else ""}";'.encode()]
     m, length, t = dimensions
     return (_BANNER + b"\n".join(hdr) + b"\n}\n// " + b"* " * 37 + b"//\n\n"
             + f"dimensions      [{m} {length} {t} 0 0 0 0];\n\n".encode()
             + b"internalField   " + _list_entry(values, fmt) + b";\n\n"
             + _boundary_field(mesh, values, boundary, fmt)
             + b"\n\n// " + b"*" * 73 + b" //\n")
+
+
+def _names(path: Path, fmt: FoamFormat) -> tuple[Path, Path, Path]:
+    """(plain name, file to write, its twin to remove): ``NAME.gz`` and ``NAME`` when compressing, else the
+    other way round."""
+    plain = path.with_name(path.name.removesuffix(".gz"))
+    gz = plain.with_name(plain.name + ".gz")
+    return (plain, gz, plain) if fmt.compress else (plain, plain, gz)
 
 
 def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind: str = "auto",
@@ -269,9 +276,10 @@ def write_foam_field(path: str | Path, values: NDArray[Any], mesh: Any, *, kind:
     if not np.all(np.isfinite(vals)):
         raise ParameterError(f"{path.name}: values must be finite (NaN/inf cannot be read by OpenFOAM)")
     fmt = fmt or FoamFormat()
-    plain = path.with_name(path.name.removesuffix(".gz"))
-    target, twin = (plain.with_name(plain.name + ".gz"), plain) if fmt.compress else \
-        (plain, plain.with_name(plain.name + ".gz"))
+    plain, target, twin = _names(path, fmt)
+    check_target(target)
+    if twin.is_file():
+        check_target(twin)  # removed below: only if demcg wrote it (or overwriting is allowed)
     data = field_file_bytes(cls, vals, mesh, dimensions, boundary, fmt, plain.parent.name, plain.name, note)
     with atomic_path(target) as tmp:
         tmp.write_bytes(gzip.compress(data, mtime=0) if fmt.compress else data)
@@ -345,7 +353,15 @@ def write_openfoam(
         raise ParameterError(f"unknown field(s) {', '.join(bad)}")
     if suffix == "" and any(n in ("u", "p") for n in sel):
         raise ParameterError("suffix '' would overwrite the CFD fields U and p; choose a suffix like .cg")
-    note = f"demcg coarse-grained fields ({fields.attrs.get('kernel', '')}, {fields.sign})"
+    note = f"coarse-grained fields ({fields.attrs.get('kernel', '')}, {fields.sign})"
+    targets = [tdir / foam_name(n, suffix) for n in sel]
+    targets += [tdir / foam_name(f"{n}_se", suffix) for n in sel if with_se and n in fields.se]
+    targets += [tdir / foam_name(n, suffix) for n in (extra or {})]
+    for target in targets:  # refuse before anything is written: never a case file demcg did not write
+        _, name, twin = _names(target, fmt)
+        check_target(name)
+        if twin.is_file():  # the stale twin that write_foam_field removes
+            check_target(twin)
     out: list[Path] = []
     for n in sel:
         a = np.asarray(fields[n], dtype=np.float64)
