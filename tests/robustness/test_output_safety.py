@@ -43,6 +43,7 @@ def test_write_openfoam_never_replaces_the_case_s_own_fields(tmp_path: Path,
     case = tmp_path / "chute"
     for name in ("constant", "system", "5"):
         shutil.copytree(DEMO / name, case / name)
+    shutil.copy(DEMO / "log.icoUncoupledKinematicParcelFoam", case)  # nSub from the log: no warning
     # the case's own carrier density and face flux, as a solver would have written them
     (case / "5" / "rho").write_text("FoamFile { object rho; }\ninternalField uniform 1.2;\n")
     (case / "5" / "phi").write_text("FoamFile { class surfaceScalarField; object phi; }\n")

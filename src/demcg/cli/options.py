@@ -102,6 +102,8 @@ RECONCILE_HELP = ("OpenFOAM: reconcile the recovered contact forces with the wri
 
 def reader_options(path: Path, reconcile: str | None) -> dict[str, Any]:
     """The reader options of ``--reconcile``: passed for OpenFOAM cases, refused for the other formats."""
+    if reconcile is None:  # every reader's own default (OpenFOAM: auto); no need to look at the path
+        return {}
     from ..readers import detect_format
 
     if detect_format(path) == "openfoam":
