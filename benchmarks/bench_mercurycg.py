@@ -90,7 +90,7 @@ def child(data: Path, n_snap: int, dask: bool) -> dict[str, Any]:
     import demcg
     from demcg.kernels import Gaussian
     from demcg.meshes.uniform import UniformGrid
-    from demcg.parallel import SnapshotSeries
+    from demcg.readers import SnapshotSeries
 
     out: dict[str, Any] = {"threads": numba.config.NUMBA_NUM_THREADS, "layer": None}
     grid = UniformGrid(LOWER, UPPER, SHAPE)
@@ -129,7 +129,7 @@ def child(data: Path, n_snap: int, dask: bool) -> dict[str, Any]:
         demcg.coarse_grain(iter(series), grid, kern, standard_errors=False, exclude_fixed=True)
     out["pipeline_nose"] = (c.cpu / n_snap, c.wall / n_snap)
     if dask:
-        from demcg.parallel import open_scheduler
+        from demcg.series import open_scheduler
 
         with open_scheduler("processes", n_workers=2) as client:
             demcg.coarse_grain(SnapshotSeries(data, [0, 1]), grid, kern, scheduler=client)  # warm the workers

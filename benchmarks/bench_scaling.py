@@ -101,7 +101,7 @@ def child_dask() -> dict[str, Any]:
 
     import demcg
     from bench_engine import grids, packing
-    from demcg import parallel
+    from demcg import series
     from demcg.kernels import Gaussian
 
     numba.set_num_threads(1)
@@ -120,7 +120,7 @@ def child_dask() -> dict[str, Any]:
     t = clock()
     ref_b = gb.deposit(big, k)
     out["block_serial"] = since(t)
-    with parallel.open_scheduler("processes", n_workers=2) as client:
+    with series.open_scheduler("processes", n_workers=2) as client:
         demcg.coarse_grain(snaps[:2], g2, k, scheduler=client)  # warm the workers (imports, numba cache)
         w0 = client.run(time.process_time)
         t = clock()
@@ -128,10 +128,10 @@ def child_dask() -> dict[str, Any]:
         out["series_dask"] = since(t)
         w1 = client.run(time.process_time)
         out["series_workers"] = sorted(w1[q] - w0[q] for q in w1)
-        parallel.deposit_blocks(gb, packing(2_000), k, scheduler=client)
+        series.deposit_blocks(gb, packing(2_000), k, scheduler=client)
         w0 = client.run(time.process_time)
         t = clock()
-        got_b = parallel.deposit_blocks(gb, big, k, scheduler=client)
+        got_b = series.deposit_blocks(gb, big, k, scheduler=client)
         out["block_dask"] = since(t)
         w1 = client.run(time.process_time)
         out["block_workers"] = sorted(w1[q] - w0[q] for q in w1)
@@ -147,7 +147,7 @@ def child_dask() -> dict[str, Any]:
 # ------------------------------------------------------------------------------ section 3 (child)
 def child_prefetch(repeats: int) -> dict[str, Any]:
     import demcg
-    from demcg import parallel
+    from demcg import series
     from demcg.kernels import Gaussian
     from demcg.meshes.uniform import UniformGrid
 
@@ -167,7 +167,7 @@ def child_prefetch(repeats: int) -> dict[str, Any]:
     for _ in range(repeats):
         for key, pf in (("off", False), ("on", True)):
             t = clock()
-            parallel.time_average(demcg.read_series(case, "all"), grid, k, prefetch=pf)
+            series.time_average(demcg.read_series(case, "all"), grid, k, prefetch=pf)
             res[key].append(since(t)[0])
     n = len(snaps)
     return {"n": n, "cells": grid.n_cells, "read": read[0] / n, "deposit": dep[0] / n,

@@ -11,10 +11,10 @@ import pytest
 
 import demcg
 from demcg.api import coarse_grain
-from demcg.averaging import TimeAverager
 from demcg.engine.sums import Sums
 from demcg.errors import ParameterError
 from demcg.fields import derive
+from demcg.series.averaging import TimeAverager
 from test_fields import BoxMesh
 
 V = 0.1 * 0.1 * 0.1 / 2  # volume of one of the two boxes [m^3]
@@ -89,7 +89,7 @@ def test_three_snapshots_mean_and_standard_error_by_hand() -> None:
 def test_without_standard_errors_the_same_means_and_no_derivation(monkeypatch: pytest.MonkeyPatch) -> None:
     with_se = coarse_grain([snapshot(k) for k in range(3)], mesh(), None)
     calls = []
-    import demcg.averaging as averaging
+    import demcg.series.averaging as averaging
 
     real = averaging.derive
     monkeypatch.setattr(averaging, "derive", lambda *a, **k: calls.append(1) or real(*a, **k))

@@ -32,7 +32,7 @@ NO_DOCTEST = {"demcg.__main__"}
 # modules that reference/api.md must document as soon as they exist (they were written in parallel)
 PENDING_API_MODULES = (
     "demcg.kernels", "demcg.meshes.uniform", "demcg.meshes.vtk", "demcg.meshes.openfoam", "demcg.fields",
-    "demcg.api", "demcg.analysis.fits", "demcg.parallel", "demcg.validation",
+    "demcg.api", "demcg.analysis.fits", "demcg.series", "demcg.validation",
 )
 # modules that are not part of the documented API (command-line front ends and engine/reader internals);
 # every other module of the package must have an entry on the API page

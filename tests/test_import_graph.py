@@ -11,8 +11,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 SRC = Path(__file__).resolve().parents[1] / "src"
 PKG = SRC / "demcg"
 
@@ -125,8 +123,6 @@ def test_the_checker_finds_a_circle() -> None:
     assert _imports(tree) == [("typing", 0, ["TYPE_CHECKING"]), (None, 1, ["y"])]
 
 
-@pytest.mark.xfail(strict=True, reason="analysis.rheology <-> fields.core (Fields.rheology), removed with the "
-                   "series runner and rheology's own result type")
 def test_no_import_circles() -> None:
     found = cycles(import_graph())
     assert not found, "import circles:\n" + "\n".join(" <-> ".join(c) for c in found)
@@ -137,3 +133,26 @@ def test_field_vocabulary_is_a_leaf() -> None:
     assert g["demcg.fields.vocab"] <= {"demcg.errors"}, g["demcg.fields.vocab"]
     for writer in ("demcg.writers.csv", "demcg.writers.vtk", "demcg.writers.netcdf", "demcg.writers.openfoam"):
         assert "demcg.fields" not in g[writer] and "demcg.fields.core" not in g[writer], (writer, g[writer])
+
+
+def _external_imports(path: Path) -> set[str]:
+    """Top-level names of the non-demcg modules ``path`` imports (lazy imports included)."""
+    out = set()
+    for module, level, _names in _imports(ast.parse(path.read_text(encoding="utf-8"))):
+        if not level and module:
+            out.add(module)
+    return out
+
+
+def test_the_series_loop_sits_below_analysis_and_front_ends() -> None:
+    """demcg.series (the one loop over snapshots) imports no analysis, API or front end, and nothing below it
+    (fields, meshes, engine, readers) imports it; rich.progress (the progress bar) is imported by the runner only."""
+    g = import_graph()
+    above = ("demcg.analysis", "demcg.api", "demcg.cli", "demcg.plots", "demcg.demo", "demcg.validation")
+    for mod, deps in g.items():
+        if mod == "demcg.series" or mod.startswith("demcg.series."):
+            assert not {d for d in deps if d.startswith(above)}, (mod, deps)
+        if mod.startswith(("demcg.fields", "demcg.meshes", "demcg.engine", "demcg.readers", "demcg.writers")):
+            assert not {d for d in deps if d.startswith("demcg.series")}, (mod, deps)
+    bars = sorted(name for name, path in _modules().items() if "rich.progress" in _external_imports(path))
+    assert bars == ["demcg.series.runner"], bars

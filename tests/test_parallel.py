@@ -1,4 +1,4 @@
-"""Dask execution, block-split deposits and prefetching (demcg.parallel).
+"""Dask execution, block-split deposits and prefetching (demcg.series: runner, backends, blocks).
 
 Real data: the bundled OpenFOAM demo chute (src/demcg/data/demo_chute, 4 output times), coarse-grained
 serially and on a real ``dask.distributed`` LocalCluster of two single-threaded worker processes on
@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 
 import demcg
-from demcg import parallel
+from demcg import series
 from demcg.api import coarse_grain
 from demcg.engine.sums import SUM_NAMES, Sums
 from demcg.errors import InputError, ParameterError
@@ -126,7 +126,7 @@ def test_time_average_on_local_cluster_equals_serial(cluster: Any, demo_serial: 
     # snapshots read here and sent to the workers in chunks of 1 and 3, at most 2 tasks in flight
     snaps = list(demcg.read_series(DEMO, "all"))
     for chunk in (1, 3):
-        avg, meta = parallel.time_average(iter(snaps), grid, kern, names=("p", "rho"), scheduler=cluster,
+        avg, meta = series.time_average(iter(snaps), grid, kern, names=("p", "rho"), scheduler=cluster,
                                           chunk=chunk, max_in_flight=2)
         assert avg.times == list(ref.times) and avg.n == 4 and meta == ref.metadata
         assert max_rel_diff(sums_arrays(ref.sums), sums_arrays(avg.mean_sums())) <= TOL
@@ -140,7 +140,7 @@ def test_block_split_single_snapshot_on_cluster_equals_unsplit(cluster: Any, dem
     ref = coarse_grain(first, grid, kern)
     got = coarse_grain(first, grid, kern, scheduler=cluster)
     assert max_rel_diff(field_arrays(ref), field_arrays(got)) <= TOL
-    blocks = parallel.deposit_blocks(grid, first, kern, scheduler=cluster, n_blocks=5)
+    blocks = series.deposit_blocks(grid, first, kern, scheduler=cluster, n_blocks=5)
     assert max_rel_diff(sums_arrays(ref.sums), sums_arrays(blocks)) <= TOL
     # the mass in the grid is the particles' mass to within the point-mode Riemann sum and the kernel
     # mass beyond y = 0 of the particles on the chute base (x is periodic)
@@ -150,10 +150,10 @@ def test_block_split_single_snapshot_on_cluster_equals_unsplit(cluster: Any, dem
 def test_worker_errors_come_back_as_demcg_errors(cluster: Any, tmp_path: Path) -> None:
     first = demcg.read(DEMO, "first")
     grid = demo_grid(first)
-    series = parallel.SnapshotSeries(DEMO, "4.25,4.5")
-    series.times = [4.25, 99.0]  # a time that does not exist: the worker's reader fails
+    sel = demcg.read_series(DEMO, "4.25,4.5")
+    sel.times = [4.25, 99.0]  # a time that does not exist: the worker's reader fails
     with pytest.raises(InputError, match="99"):
-        coarse_grain(series, grid, Gaussian(width=0.005), scheduler=cluster)
+        coarse_grain(sel, grid, Gaussian(width=0.005), scheduler=cluster)
 
 
 def test_cli_profile_on_dask_address_matches_serial(cluster: Any, tmp_path: Path,
@@ -216,7 +216,7 @@ def test_block_split_equals_unsplit_synthetic(kernel: Any, layout: str) -> None:
     ref = grid.deposit(snap, kernel)
     assert abs(ref.contact_stress).max() > 0 and abs(ref.wall_stress).max() > 0
     for nb in (2, 5):
-        got = parallel.deposit_blocks(grid, snap, kernel, n_blocks=nb)
+        got = series.deposit_blocks(grid, snap, kernel, n_blocks=nb)
         assert max_rel_diff(sums_arrays(ref), sums_arrays(got)) <= TOL, nb
 
 
@@ -226,16 +226,16 @@ def test_block_split_along_each_axis_2d_snapshot_and_partial_grid() -> None:
     k = Lucy(radius=0.008)
     ref = grid.deposit(snap, k)
     for ax in (0, 1):
-        got = parallel.deposit_blocks(grid, snap, k, n_blocks=4, axis=ax)
+        got = series.deposit_blocks(grid, snap, k, n_blocks=4, axis=ax)
         assert max_rel_diff(sums_arrays(ref), sums_arrays(got)) <= TOL
     with pytest.raises(ParameterError, match="averaged"):
-        parallel.deposit_blocks(grid, snap, k, axis=2)
+        series.deposit_blocks(grid, snap, k, axis=2)
     # a grid covering part of the domain: blocks far from every particle still come out right (zeros)
     snap3 = synthetic_packing(seed=4)
     part = UniformGrid([0.02, -0.01, 0.0], [0.07, 0.03, 0.06], (20, 8, 6))
     g = Gaussian(width=0.003)
     assert max_rel_diff(sums_arrays(part.deposit(snap3, g)),
-                        sums_arrays(parallel.deposit_blocks(part, snap3, g, n_blocks=6))) <= TOL
+                        sums_arrays(series.deposit_blocks(part, snap3, g, n_blocks=6))) <= TOL
 
 
 def test_block_split_with_empty_blocks() -> None:
@@ -243,21 +243,21 @@ def test_block_split_with_empty_blocks() -> None:
     halo particles beyond the kernel's reach (the engine's overlap check would reject those blocks)."""
     snap = synthetic_packing(seed=7)
     keep = np.flatnonzero(snap.particles.position[:, 0] < 0.04)
-    sub = parallel.split_snapshot(snap, 0, 0.0, 0.04, 0.0)
+    sub = series.split_snapshot(snap, 0, 0.0, 0.04, 0.0)
     assert sub.particles.n >= keep.size
     grid = UniformGrid([0, 0, 0], [0.1, 0.08, 0.05], (40, 4, 4))
     g = Gaussian(width=0.002)
     lone = demcg.Snapshot.from_arrays(snap.particles.position[keep], snap.particles.diameter[keep],
                                       mass=snap.particles.mass[keep], bounds=snap.bounds, periodic=(False, True, False))
     ref = grid.deposit(lone, g)
-    got = parallel.deposit_blocks(grid, lone, g, n_blocks=8)
+    got = series.deposit_blocks(grid, lone, g, n_blocks=8)
     assert np.all(ref.mass.reshape(40, 4, 4)[-10:] == 0) and ref.mass.max() > 0
     assert max_rel_diff(sums_arrays(ref), sums_arrays(got)) <= TOL
 
 
 def test_split_snapshot_keeps_every_contact_of_halo_particles() -> None:
     snap = synthetic_packing(seed=5)
-    sub = parallel.split_snapshot(snap, 0, 0.0, 0.01, 0.006)
+    sub = series.split_snapshot(snap, 0, 0.0, 0.01, 0.006)
     assert 0 < sub.particles.n < snap.particles.n and 0 < sub.contacts.n < snap.contacts.n
     x = sub.particles.position[:, 0]
     near = (x <= 0.016) | (x >= 0.1 - 0.006)  # within the halo, periodic image included
@@ -284,16 +284,16 @@ def test_block_split_serial_scheduler_and_other_meshes() -> None:
     snap = synthetic_packing(seed=6)
     grid = UniformGrid([0, 0, 0], [0.1, 0.08, 0.05], (20, 16, 10))
     with pytest.raises(ParameterError, match="UniformGrid"):
-        parallel.deposit_blocks(object(), snap, Gaussian(width=0.004))
+        series.deposit_blocks(object(), snap, Gaussian(width=0.004))
     with pytest.raises(ParameterError, match="scheduler"):
-        parallel.deposit_blocks(grid, snap, Gaussian(width=0.004), scheduler="mpi")
+        series.deposit_blocks(grid, snap, Gaussian(width=0.004), scheduler="mpi")
 
 
 # ------------------------------------------------------------------------------------- prefetch, serial path
 def test_prefetch_bounded_memory_order_and_errors() -> None:
     snaps_alive: list[weakref.ref[demcg.Snapshot]] = []
 
-    def series() -> Iterator[demcg.Snapshot]:
+    def reading() -> Iterator[demcg.Snapshot]:
         for k in range(4):
             gc.collect()
             alive = sum(r() is not None for r in snaps_alive)
@@ -304,7 +304,7 @@ def test_prefetch_bounded_memory_order_and_errors() -> None:
             yield s
             del s
 
-    times = [s.time for s in parallel.prefetched(series())]
+    times = [s.time for s in series.prefetched(reading())]
     assert times == [0.0, 1.0, 2.0, 3.0]
 
     def broken() -> Iterator[demcg.Snapshot]:
@@ -326,9 +326,9 @@ def test_prefetch_and_serial_equal_and_scheduler_validation() -> None:
     b = coarse_grain(iter(snaps), grid, k)  # an iterator: prefetched
     assert max_rel_diff(field_arrays(a), field_arrays(b)) == 0.0
     # partial averages merged (what Dask tasks return) equal the one-pass average
-    whole, _ = parallel.time_average(snaps, grid, k)
-    first, _ = parallel.time_average(snaps[:1], grid, k)
-    rest, _ = parallel.time_average(snaps[1:], grid, k)
+    whole, _ = series.time_average(snaps, grid, k)
+    first, _ = series.time_average(snaps[:1], grid, k)
+    rest, _ = series.time_average(snaps[1:], grid, k)
     first.merge(rest)
     assert first.times == whole.times == [0.0, 1.0, 2.0]
     assert max_rel_diff(sums_arrays(whole.mean_sums()), sums_arrays(first.mean_sums())) <= 1e-15
@@ -338,7 +338,7 @@ def test_prefetch_and_serial_equal_and_scheduler_validation() -> None:
         with pytest.raises(ParameterError, match="scheduler"):
             coarse_grain(snaps[0], grid, k, scheduler=bad)
     for ok in (None, "serial", "threads", "processes", "tcp://127.0.0.1:8786"):
-        parallel.check_scheduler(ok)
+        series.check_scheduler(ok)
     with pytest.raises(ParameterError, match="cannot connect"):
-        with parallel.open_scheduler("tcp://127.0.0.1:9", timeout=1.0):
+        with series.open_scheduler("tcp://127.0.0.1:9", timeout=1.0):
             pass

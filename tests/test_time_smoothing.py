@@ -12,10 +12,10 @@ import pytest
 import pyvista as pv
 
 import demcg
-from demcg.averaging import TimeSmoother
 from demcg.cli import main
 from demcg.engine.sums import Sums
 from demcg.errors import ParameterError
+from demcg.series.averaging import TimeSmoother
 from demcg.writers.csv import read_csv
 from test_fields import BoxMesh
 

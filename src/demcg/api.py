@@ -1,26 +1,32 @@
-"""The top-level coarse-graining call: snapshots + mesh + kernel -> :class:`~demcg.fields.Fields`."""
+"""The top-level coarse-graining calls: snapshots + mesh + kernel -> :class:`~demcg.fields.Fields`.
+
+Each call validates its options and chooses the consumer of the one series loop (:func:`demcg.series.run`):
+the fields of one snapshot (or of each, :func:`coarse_grain_each`), a time average (:func:`coarse_grain`
+of a series), a smoothing in time (:func:`time_smooth`).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Sequence, Sized
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
-from . import interrupt, parallel
 from .errors import ParameterError
 from .fields import Fields, check_names, check_sign
 from .meshes.uniform import UniformGrid
+from .readers import SnapshotSeries
+from .series import EachSnapshot, Job, Skipped, TimeAverage, TimeSmoother, TimeSmoothing, run
+from .series.loop import check_support_and_overlap
+from .series.schedulers import SCHEDULERS, check_scheduler
 from .snapshot import Snapshot
 
 if TYPE_CHECKING:
     from .meshes import MeshBase
 
-__all__ = ["coarse_grain", "time_smooth", "CONTACT_MODES", "SCHEDULERS"]
+__all__ = ["coarse_grain", "time_smooth", "coarse_grain_each", "CONTACT_MODES", "SCHEDULERS",
+           "check_support_and_overlap"]
 
 #: contact attributions understood by the meshes' ``deposit``
 CONTACT_MODES: tuple[str, ...] = ("line", "contact_point", "particles")
-#: named execution back-ends accepted by ``scheduler=`` (also "tcp://HOST:PORT" or a distributed.Client)
-SCHEDULERS: tuple[str, ...] = parallel.SCHEDULERS
 
 
 def _effective_contacts(kernel: Any, contacts: str) -> str:
@@ -32,57 +38,16 @@ def _effective_contacts(kernel: Any, contacts: str) -> str:
     return contacts
 
 
-def check_support_and_overlap(mesh: Any, snap: Snapshot, kernel: Any) -> None:
-    """Raise :class:`ParameterError` when the fields could only be wrong or empty.
-
-    * the kernel support is wider than a periodic length along an axis the mesh resolves (the engines
-      add the images one period away, no further; :class:`~demcg.meshes.uniform.UniformGrid` needs half of it);
-    * no particle lies within the kernel support of the mesh's bounding box (non-periodic axes).
-
-    :class:`~demcg.meshes.uniform.UniformGrid` does the same checks itself; this covers every other mesh.
-    """
-    import numpy as np
-
-    c = float(getattr(kernel, "support", 0.0) or 0.0)
-    if not np.isfinite(c) or c < 0:
-        raise ParameterError(f"kernel support must be a finite length >= 0, got {c!r}")
-    avg = tuple(bool(a) for a in getattr(mesh, "averaged", (False, False, False)))
-    for k in range(3):
-        if snap.dim == 2 and snap.empty_axis == k:
-            continue
-        if snap.periodic[k] and not avg[k] and c > float(snap.period[k]):
-            raise ParameterError(f"kernel support {c:g} m is wider than the periodic length along "
-                                 f"{'xyz'[k]} ({float(snap.period[k]):g} m)")
-    x = snap.particles.position
-    if x.shape[0] == 0:
-        return
-    try:
-        b = np.asarray(mesh.to_pyvista().bounds, dtype=np.float64).reshape(3, 2)
-    except Exception:  # a mesh without a pyvista dataset: nothing to check against
-        return
-    inside = np.ones(x.shape[0], bool)
-    for k in range(3):
-        if avg[k] or (snap.dim == 2 and snap.empty_axis == k):
-            continue
-        if snap.periodic[k]:  # images: the mesh must overlap the periodic domain
-            if b[k, 1] + c < snap.lower[k] or b[k, 0] - c > snap.upper[k]:
-                inside[:] = False
-            continue
-        inside &= (x[:, k] >= b[k, 0] - c) & (x[:, k] <= b[k, 1] + c)
-    if not inside.any():
-        raise ParameterError(f"the mesh (bounds {b[:, 0].tolist()} to {b[:, 1].tolist()} m) does not overlap "
-                             "the particles")
-
-
-def _checked_options(mesh: Any, kernel: Any, fields: str | Iterable[str] | None, contacts: str, sign: str,
-                     scheduler: Any, exclude_fixed: bool) -> tuple[tuple[str, ...], dict[str, Any]]:
-    """Validate the options of :func:`coarse_grain` / :func:`time_smooth`: the field names and the keywords
-    every resulting :class:`Fields` takes (kernel, sign, contacts, variables)."""
+def checked_options(mesh: Any, kernel: Any, fields: str | Iterable[str] | None, contacts: str, sign: str,
+                    scheduler: Any, exclude_fixed: bool) -> tuple[tuple[str, ...], dict[str, Any]]:
+    """Validate the options of a coarse-graining call (:func:`coarse_grain`, :func:`time_smooth`,
+    :func:`~demcg.analysis.rheology.coarse_grain_rheology`, ...): return the field names and the keywords every
+    resulting :class:`Fields` takes (kernel, sign, contacts, variables)."""
     names = check_names(fields)
     check_sign(sign)
     if contacts not in CONTACT_MODES:
         raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
-    parallel.check_scheduler(scheduler)
+    check_scheduler(scheduler)
     if exclude_fixed and not isinstance(mesh, UniformGrid):
         raise ParameterError(f"exclude_fixed needs a UniformGrid mesh, not a {type(mesh).__name__}")
     if not callable(getattr(mesh, "deposit", None)):
@@ -91,51 +56,12 @@ def _checked_options(mesh: Any, kernel: Any, fields: str | Iterable[str] | None,
     return names, common
 
 
-def _checked(snapshots: Iterable[Snapshot], mesh: Any, kernel: Any) -> Iterator[Snapshot]:
-    for snap in snapshots:
-        interrupt.check()  # a Ctrl-C a finaliser swallowed ends the series here
-        if isinstance(snap, Snapshot):
-            check_support_and_overlap(mesh, snap, kernel)
-        yield snap
-
-
-def _progress(snapshots: Iterable[Snapshot], enabled: bool) -> Iterator[Snapshot]:
-    if not enabled:
-        yield from snapshots
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    total = len(snapshots) if hasattr(snapshots, "__len__") else None  # type: ignore[arg-type]
-    columns = (TextColumn("coarse-graining"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-               TextColumn("t = {task.fields[time]}"))
-    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task("cg", total=total, time="")
-        for snap in snapshots:
-            bar.update(task, time=f"{snap.time:g} s")
-            yield snap
-            bar.advance(task)
-
-
-@contextmanager
-def _progress_bar(enabled: bool, total: int | None) -> Iterator[Callable[[float], None] | None]:
-    """A rich progress bar on stderr; yields the per-snapshot callback (``None`` when disabled)."""
-    if not enabled:
-        yield None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    columns = (TextColumn("coarse-graining"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-               TextColumn("t = {task.fields[time]}"))
-    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task("cg", total=total, time="")
-
-        def step(t: float) -> None:
-            bar.update(task, time=f"{t:g} s")
-            bar.advance(task)
-
-        yield step
+def _series_or_refuse(snapshots: Any, call: str, single: bool) -> None:
+    """Refuse what is not a Snapshot (when ``single``) or an iterable of them."""
+    if (not single and isinstance(snapshots, Snapshot)) or isinstance(snapshots, str | bytes) \
+            or not isinstance(snapshots, Iterable | Snapshot):
+        what = "a Snapshot or an iterable of Snapshots" if single else "an iterable of Snapshots in time order"
+        raise ParameterError(f"{call} takes {what} (e.g. demcg.read_series(...)), got {type(snapshots).__name__}")
 
 
 def coarse_grain(
@@ -178,7 +104,7 @@ def coarse_grain(
         "tcp://HOST:PORT" or a ``distributed.Client``: a series runs as Dask tasks of consecutive
         snapshots whose partial averages are merged in time order (equal to the serial result to
         rounding), and one snapshot on a ``UniformGrid`` is split into spatial blocks. See
-        :mod:`demcg.parallel`.
+        :mod:`demcg.series`.
     standard_errors:
         For a series: keep the standard error of every output field (default). ``False`` accumulates
         only the sums (no per-snapshot derivation of the fields, as MercuryCG's ``-timeaverage``): the
@@ -194,31 +120,45 @@ def coarse_grain(
         For a series: fields derived from the averaged sums (as MercuryCG's ``-timeaverage``) with
         ``<name>_se`` standard errors across snapshots (``std(ddof=1)/sqrt(n)``; NaN for one snapshot).
     """
-    names, common = _checked_options(mesh, kernel, fields, contacts, sign, scheduler, exclude_fixed)
-
+    names, common = checked_options(mesh, kernel, fields, contacts, sign, scheduler, exclude_fixed)
+    _series_or_refuse(snapshot_or_iterable, "coarse_grain", single=True)
+    job = Job(mesh, kernel, contacts=contacts, exclude_fixed=exclude_fixed)
     if isinstance(snapshot_or_iterable, Snapshot):
-        snap = snapshot_or_iterable
-        check_support_and_overlap(mesh, snap, kernel)
-        for _ in _progress([snap], progress):
-            pass
-        sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, scheduler=scheduler,
-                                exclude_fixed=exclude_fixed)
-        return Fields(sums, mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis,
-                      n_snapshots=1, metadata=parallel.snapshot_metadata(snap, exclude_fixed), **common)
+        [one] = run(snapshot_or_iterable, EachSnapshot(common), job, scheduler=scheduler, progress=progress)
+        return one  # type: ignore[no-any-return]
+    avg = TimeAverage(sign=sign, names=names if standard_errors else ())
+    for _ in run(snapshot_or_iterable, avg, job, scheduler=scheduler, progress=progress):
+        pass
+    a, info = avg.average, avg.info
+    assert a is not None and info is not None  # run() refuses an empty series
+    return Fields(a.mean_sums(), mesh, times=a.times, dim=a.dim, empty_axis=a.empty_axis, n_snapshots=a.n,
+                  se=a.standard_errors(), metadata=dict(info.metadata), **common)
 
-    if isinstance(snapshot_or_iterable, str | bytes) or not isinstance(snapshot_or_iterable, Iterable):
-        raise ParameterError("coarse_grain takes a Snapshot or an iterable of Snapshots "
-                             f"(e.g. demcg.read_series(...)), got {type(snapshot_or_iterable).__name__}")
 
-    total = len(snapshot_or_iterable) if isinstance(snapshot_or_iterable, Sized) else None
-    if total is None and parallel.is_serial(scheduler):  # a lazy series read here: check each snapshot
-        snapshot_or_iterable = _checked(snapshot_or_iterable, mesh, kernel)
-    with _progress_bar(progress, total) as step:
-        avg, meta = parallel.time_average(snapshot_or_iterable, mesh, kernel, contacts=contacts, sign=sign,
-                                          names=names if standard_errors else (), scheduler=scheduler,
-                                          on_snapshot=step, exclude_fixed=exclude_fixed)
-    return Fields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
-                  n_snapshots=avg.n, se=avg.standard_errors(), metadata=meta, **common)
+def coarse_grain_each(
+    snapshots: Iterable[Snapshot],
+    mesh: MeshBase,
+    kernel: Any,
+    *,
+    fields: str | Iterable[str] | None = None,
+    contacts: str = "line",
+    sign: str = "tension",
+    progress: bool = False,
+    scheduler: Any = None,
+    exclude_fixed: bool = False,
+    resume: Callable[[Snapshot], Any] | None = None,
+) -> Iterator[Fields | Skipped]:
+    """The fields of every snapshot of a series, one at a time (the next snapshot read while one is deposited).
+
+    The options are those of :func:`coarse_grain` (``scheduler``: each snapshot on a UniformGrid split into
+    spatial blocks on the cluster). ``resume`` is called with each snapshot: a result other than ``None``
+    (e.g. the path of an earlier run's output for that time) skips it, and a
+    :class:`~demcg.series.Skipped` record ``(time, result)`` is yielded in its place.
+    """
+    _, common = checked_options(mesh, kernel, fields, contacts, sign, scheduler, exclude_fixed)
+    _series_or_refuse(snapshots, "coarse_grain_each", single=False)
+    return run(snapshots, EachSnapshot(common), Job(mesh, kernel, contacts=contacts, exclude_fixed=exclude_fixed),
+               scheduler=scheduler, progress=progress, resume=resume)
 
 
 def time_smooth(
@@ -242,7 +182,7 @@ def time_smooth(
 
     The fields at output time t come from the Gaussian-weighted mean of the snapshots' sums,
     ``w_s = exp(-(t_s - t)^2 / (2 width^2))`` for ``|t_s - t| <= cutoff * width``, normalised over the
-    snapshots in that window (MercuryCG's ``-timesmooth``; see :class:`~demcg.averaging.TimeSmoother`).
+    snapshots in that window (MercuryCG's ``-timesmooth``; see :class:`~demcg.series.averaging.TimeSmoother`).
     One pass over the series in time order, the next snapshot read while the current one is deposited.
 
     Parameters
@@ -255,8 +195,9 @@ def time_smooth(
         Standard deviation of the Gaussian in time [s].
     times, every, start:
         Output times [s]: ``times``, or ``start + k every`` (``start``: the first snapshot's time by
-        default) up to the last snapshot's time. Neither: the snapshots' own times (a list, tuple or
-        :class:`~demcg.parallel.SnapshotSeries` only, whose times are known before reading).
+        default) up to the last snapshot's time. Neither: the snapshots' own times (a list, a tuple or what
+        :func:`demcg.read_series` returns, a :class:`~demcg.readers.SnapshotSeries`: their times are known
+        before reading).
     cutoff:
         Window half-width in units of ``width`` (default 3, as MercuryCG).
     scheduler:
@@ -272,59 +213,17 @@ def time_smooth(
         snapshot times and normalised weights that entered (``smoothing_times``, ``smoothing_weights``).
         Output times with no snapshot within the cutoff give no fields.
     """
-    from .averaging import TimeSmoother
-
-    _, common = _checked_options(mesh, kernel, fields, contacts, sign, scheduler, exclude_fixed)
-    if isinstance(snapshots, Snapshot | str | bytes) or not isinstance(snapshots, Iterable):
-        raise ParameterError("time_smooth takes an iterable of Snapshots in time order "
-                             f"(e.g. demcg.read_series(...)), got {type(snapshots).__name__}")
+    _, common = checked_options(mesh, kernel, fields, contacts, sign, scheduler, exclude_fixed)
+    _series_or_refuse(snapshots, "time_smooth", single=False)
     if times is None and every is None:
         if isinstance(snapshots, list | tuple):
             times = [float(s.time) for s in snapshots]
-        elif isinstance(snapshots, parallel.SnapshotSeries):
-            times = list(snapshots.times)
+        elif isinstance(snapshots, SnapshotSeries):
+            times = list(snapshots.remaining)
         else:
             raise ParameterError("give the output times (times=[...] or every=DT): this series' times are "
                                  "not known before it is read")
     smoother = TimeSmoother(mesh.n_cells, width, times=times, every=every, start=start, cutoff=cutoff)
-    total = len(snapshots) if isinstance(snapshots, Sized) else None
-    lazy = not isinstance(snapshots, list | tuple)
-    info = {"time_smoothing": f"gaussian, width {smoother.width:g} s, cut at {smoother.cutoff:g} widths, "
-                              "weights normalised over the snapshots in the window",
-            "smoothing_width": smoother.width, "smoothing_cutoff": smoother.cutoff}
-
-    def run() -> Iterator[Fields]:
-        meta: dict[str, Any] = {}
-        dim: tuple[int, int | None] | None = None
-
-        def emit(outs: list[Any]) -> Iterator[Fields]:
-            assert dim is not None
-            for sm in outs:
-                md = {**meta, **info, "smoothing_times": list(sm.times), "smoothing_weights": list(sm.weights)}
-                yield Fields(sm.sums, mesh, times=(sm.time,), dim=dim[0], empty_axis=dim[1],
-                             n_snapshots=len(sm.times), metadata=md, **common)
-
-        src = _checked(parallel.prefetched(snapshots) if lazy else snapshots, mesh, kernel)
-        with parallel.open_scheduler(scheduler) as client, _progress_bar(progress, total) as step:
-            for snap in src:
-                if not isinstance(snap, Snapshot):
-                    raise ParameterError(f"the series holds a {type(snap).__name__}, not a Snapshot")
-                if dim is None:
-                    dim = (snap.dim, snap.empty_axis if snap.dim == 2 else None)
-                    meta = parallel.snapshot_metadata(snap, exclude_fixed)
-                elif (snap.dim, snap.empty_axis if snap.dim == 2 else None) != dim:
-                    raise ParameterError(f"cannot smooth a {snap.dim}-D snapshot with {dim[0]}-D ones")
-                t = float(snap.time)
-                sums = parallel.deposit(mesh, snap, kernel, contacts=contacts, scheduler=client,
-                                        exclude_fixed=exclude_fixed)
-                del snap
-                outs = smoother.add(sums, t)
-                del sums
-                if step is not None:
-                    step(t)
-                yield from emit(outs)
-        if dim is None:
-            raise ParameterError("no snapshots to coarse-grain (the series is empty)")
-        yield from emit(smoother.finish())
-
-    return run()
+    return run(snapshots, TimeSmoothing(smoother, common), Job(mesh, kernel, contacts=contacts,
+                                                               exclude_fixed=exclude_fixed),
+               scheduler=scheduler, progress=progress)

@@ -56,7 +56,7 @@ name            unit     definition
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -66,19 +66,21 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from ..errors import ParameterError
-from ..fields import in_plane_axes
+from ..fields import Fields
+from ..fields.vocab import UNITS, in_plane_axes
+from ..series import Consumer, Job, SeriesInfo, TimeAverager, Welford
 
 if TYPE_CHECKING:
     import xarray
 
-    from ..fields import Fields
+    from ..engine.sums import Sums
     from ..meshes import MeshBase
     from ..snapshot import Snapshot
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
-    "GradientSums", "has_analytic_gradient", "gradient_sums", "velocity_gradient", "strain_rate",
+    "RheologyFields", "GradientSums", "has_analytic_gradient", "gradient_sums", "velocity_gradient", "strain_rate",
     "shear_rate", "field_gradients", "gradient_bias", "rheology_arrays", "rheology", "coarse_grain_rheology",
     "RHEOLOGY_UNITS", "AXES",
 ]
@@ -134,6 +136,50 @@ class GradientSums:
 
     def scaled(self, factor: float) -> GradientSums:
         return GradientSums(*(getattr(self, f.name) * factor for f in fields(self)))
+
+
+class RheologyFields(Fields):
+    """What :func:`coarse_grain_rheology` returns: coarse-grained :class:`~demcg.fields.Fields` (time-averaged for a
+    series) with their kernel-gradient sums and the standard errors of the rheology across snapshots.
+
+    The parameters are those of :class:`~demcg.fields.Fields`, plus ``gradients`` and ``rheology_se`` (the
+    attributes below). :meth:`rheology` is :func:`rheology` of these fields and sums.
+
+    Attributes
+    ----------
+    gradients:
+        The (time-averaged) kernel-gradient sums (:class:`GradientSums`); ``None`` for kernels without an
+        analytic gradient (the rheology then takes finite differences of the fields).
+    rheology_se:
+        Standard errors across snapshots of the per-snapshot ``gamma_dot``, ``I`` and ``mu`` (C,) arrays
+        (empty for one snapshot).
+    """
+
+    def __init__(self, sums: Sums, mesh: MeshBase, *, gradients: GradientSums | None = None,
+                 rheology_se: Mapping[str, FloatArray] | None = None, **kwargs: Any) -> None:
+        super().__init__(sums, mesh, **kwargs)
+        self.gradients = gradients
+        self.rheology_se: dict[str, FloatArray] = dict(rheology_se or {})
+
+    @property
+    def method(self) -> str:
+        """How the velocity gradient is taken: "analytic" (kernel-gradient sums) or "finite-difference"."""
+        return "analytic" if self.gradients is not None else "finite-difference"
+
+    def rheology(self, **kwargs: Any) -> xarray.Dataset:
+        """Velocity gradient, strain rate, shear rate, inertial number I and friction mu as xarray.
+
+        See :func:`rheology` (keywords ``d``, ``rho_p``, ``shear``).
+        """
+        return rheology(self, **kwargs)
+
+
+def _unpack(fields: Fields, gradients: GradientSums | None) -> tuple[GradientSums | None, dict[str, FloatArray]]:
+    """The gradient sums to use (``gradients``, else those of a :class:`RheologyFields`) and the rheology standard
+    errors of ``fields``."""
+    if isinstance(fields, RheologyFields):
+        return gradients if gradients is not None else fields.gradients, fields.rheology_se
+    return gradients, {}
 
 
 def _kernel_kind(kernel: Any) -> str | None:
@@ -336,70 +382,92 @@ def gradient_sums(snapshot: Snapshot, mesh: MeshBase, kernel: Any, chunk: int | 
         (:func:`field_gradients` does so automatically).
     """
     from ..engine.items import wrap_positions
+    from ..meshes.uniform import UniformGrid
 
     kind = _kernel_kind(kernel)
     if kind is None:
         raise ParameterError(f"kernel {getattr(kernel, 'name', kernel)!r} has no analytic gradient "
                              "(need Gaussian, Lucy or Linear in point mode)")
+    if method not in ("auto", "grid", "pairs"):
+        raise ParameterError(f"method must be auto, grid or pairs, got {method!r}")
+    if method == "grid" and not isinstance(mesh, UniformGrid):
+        raise ParameterError("method='grid' needs a UniformGrid")
     centres, res, scale = _geometry(snapshot, mesh)
     n_cells = centres.shape[0]
-    out = GradientSums.zeros(n_cells)
-    D = int(res.sum())
-    A = _normalisation(kernel, D) * scale
     c = float(kernel.support)
-    w = float(getattr(kernel, "width", c))
+    kern = _GradKernel(kind, _normalisation(kernel, int(res.sum())) * scale, c, float(getattr(kernel, "width", c)))
     for k in range(3):
         if res[k] and snapshot.periodic[k] and c > float(snapshot.period[k]):  # images -L, 0, +L suffice
             raise ParameterError(f"kernel support {c:g} m is wider than the periodic length along "
                                  f"{AXES[k]} ({float(snapshot.period[k]):g} m)")
     part = snapshot.particles
     if part.n == 0 or n_cells == 0:
-        return out
+        return GradientSums.zeros(n_cells)
     cq = centres * res
-    lo, hi = cq.min(axis=0), cq.max(axis=0)
     pos = wrap_positions(part.position, snapshot) * res
-    src, q = _images(pos, snapshot, res, lo, hi, c)
+    src, q = _images(pos, snapshot, res, cq.min(axis=0), cq.max(axis=0), c)
     if src.size == 0:
-        return out
-    m = part.mass
+        return GradientSums.zeros(n_cells)
     mv = part.mass[:, None] * part.velocity
-    from ..meshes.uniform import UniformGrid
-
-    if method not in ("auto", "grid", "pairs"):
-        raise ParameterError(f"method must be auto, grid or pairs, got {method!r}")
-    if method == "grid" and not isinstance(mesh, UniformGrid):
-        raise ParameterError("method='grid' needs a UniformGrid")
     if isinstance(mesh, UniformGrid) and method != "pairs":
-        shp = mesh.shape3
-        rho = np.zeros(shp)
-        grho = np.zeros((*shp, 3))
-        gmom = np.zeros((*shp, 3, 3))
-        _grid_gradient_sums(np.ascontiguousarray(q), np.ascontiguousarray(src, dtype=np.int64),
-                            np.ascontiguousarray(m), np.ascontiguousarray(mv),
-                            np.ascontiguousarray(mesh.lower, dtype=np.float64),
-                            np.ascontiguousarray(mesh.spacing, dtype=np.float64),
-                            np.asarray(shp, dtype=np.int64), res.astype(np.bool_), _KIND_CODE[kind], A, c, w,
-                            rho, grho, gmom)
-        return GradientSums(rho.reshape(n_cells), grho.reshape(n_cells, 3), gmom.reshape(n_cells, 3, 3))
-    tree = cKDTree(cq)
+        return _grid_path(mesh, q, src, part.mass, mv, res, kern)
     if chunk is None:
+        D = int(res.sum())
         ball = {0: 1.0, 1: 2.0 * c, 2: math.pi * c * c, 3: 4.0 / 3.0 * math.pi * c**3}[D]
         cell = float(np.mean(mesh.cell_volume())) * scale  # volume per point in the resolved axes
         per = max(1.0, ball / cell) if cell > 0 else float(n_cells)
         chunk = max(1, int(max_pairs / min(per, float(n_cells))))
+    return _pair_path(cq, q, src, part.mass, mv, res, kern, chunk)
+
+
+@dataclass(frozen=True)
+class _GradKernel:
+    """A smooth kernel for :func:`gradient_sums`: kind, normalisation A [1/m^D] (divided by the averaged
+    extent), support c [m], width w [m]."""
+
+    kind: str
+    A: float
+    c: float
+    w: float
+
+
+def _grid_path(mesh: Any, q: FloatArray, src: NDArray[np.int64], m: FloatArray, mv: FloatArray,
+               res: NDArray[np.bool_], k: _GradKernel) -> GradientSums:
+    """:func:`gradient_sums` on a UniformGrid: the compiled loop over the cells each particle image reaches."""
+    shp = mesh.shape3
+    n_cells = int(mesh.n_cells)
+    rho = np.zeros(shp)
+    grho = np.zeros((*shp, 3))
+    gmom = np.zeros((*shp, 3, 3))
+    _grid_gradient_sums(np.ascontiguousarray(q), np.ascontiguousarray(src, dtype=np.int64),
+                        np.ascontiguousarray(m), np.ascontiguousarray(mv),
+                        np.ascontiguousarray(mesh.lower, dtype=np.float64),
+                        np.ascontiguousarray(mesh.spacing, dtype=np.float64),
+                        np.asarray(shp, dtype=np.int64), res.astype(np.bool_), _KIND_CODE[k.kind], k.A, k.c, k.w,
+                        rho, grho, gmom)
+    return GradientSums(rho.reshape(n_cells), grho.reshape(n_cells, 3), gmom.reshape(n_cells, 3, 3))
+
+
+def _pair_path(cq: FloatArray, q: FloatArray, src: NDArray[np.int64], m: FloatArray, mv: FloatArray,
+               res: NDArray[np.bool_], k: _GradKernel, chunk: int) -> GradientSums:
+    """:func:`gradient_sums` on any mesh: (image, point) pairs within the support from cKDTree, ``chunk``
+    images per query, summed with ``bincount``."""
+    n_cells = cq.shape[0]
+    out = GradientSums.zeros(n_cells)
+    tree = cKDTree(cq)
     for s0 in range(0, src.size, chunk):
         sl = slice(s0, s0 + chunk)
         qs, ss = q[sl], src[sl]
-        pairs = cKDTree(qs).sparse_distance_matrix(tree, c, output_type="ndarray")
+        pairs = cKDTree(qs).sparse_distance_matrix(tree, k.c, output_type="ndarray")
         if pairs.size == 0:
             continue
         ip = pairs["i"].astype(np.int64)
         jc = pairs["j"].astype(np.int64)
         r = cq[jc] - qs[ip]
         r2 = np.einsum("ij,ij->i", r, r)
-        keep = r2 < c * c
+        keep = r2 < k.c * k.c
         ip, jc, r, r2 = ip[keep], jc[keep], r[keep], r2[keep]
-        g, dg = _weight_grad(kind, r, r2, A, c, w)
+        g, dg = _weight_grad(k.kind, r, r2, k.A, k.c, k.w)
         p = ss[ip]
         out.rho += np.bincount(jc, m[p] * g, minlength=n_cells)
         for j in range(3):
@@ -463,13 +531,14 @@ def _fd_gradients(fields: Fields) -> tuple[FloatArray, FloatArray]:
     return g_rho.reshape(C, 3), g_mom.reshape(C, 3, 3)
 
 
-def field_gradients(fields: Fields, gradients: GradientSums | None = None) -> tuple[FloatArray, str]:
+def field_gradients(fields: Fields, gradients: GradientSums | None = None
+                    ) -> tuple[FloatArray, str]:
     """The velocity gradient ``L`` (C, 3, 3) of ``fields`` and the method used ("analytic" or "finite-difference").
 
-    Uses ``gradients`` (or ``fields.gradients``, set by :func:`coarse_grain_rheology`) when present,
-    else finite differences on a UniformGrid.
+    Uses ``gradients`` (or the gradient sums of a :class:`RheologyFields`) when present, else finite
+    differences on a UniformGrid.
     """
-    g = gradients if gradients is not None else getattr(fields, "gradients", None)
+    g, _ = _unpack(fields, gradients)
     rho = np.asarray(fields["rho"])
     mom = np.asarray(fields["momentum"])
     if g is not None:
@@ -503,9 +572,9 @@ def rheology_arrays(
     Parameters
     ----------
     fields:
-        Coarse-grained fields (one snapshot or a time average).
+        Coarse-grained fields (one snapshot or a time average), or what :func:`coarse_grain_rheology` returns.
     gradients:
-        Kernel-gradient sums (default ``fields.gradients``; finite differences when absent).
+        Kernel-gradient sums (default: those of a :class:`RheologyFields`; finite differences when absent).
     d:
         Particle diameter [m] for ``I`` (default: the local ``d_mean``).
     rho_p:
@@ -516,6 +585,7 @@ def rheology_arrays(
         A velocity gradient to use instead of computing one.
     """
     method = "given"
+    gradients, _ = _unpack(fields, gradients)
     if L is None:
         L, method = field_gradients(fields, gradients)
     D = strain_rate(L)
@@ -560,9 +630,8 @@ def rheology(fields: Fields, **kwargs: Any) -> xarray.Dataset:
     """
     import xarray as xr
 
-    from ..fields import UNITS
-
     arr = rheology_arrays(fields, **kwargs)
+    _, rheology_se = _unpack(fields, None)
     dims = tuple(fields.mesh.dims)
     shape = tuple(fields.mesh.shape)
     data: dict[str, Any] = {}
@@ -577,7 +646,7 @@ def rheology(fields: Fields, **kwargs: Any) -> xarray.Dataset:
             put(name, arr[name], RHEOLOGY_UNITS[name], RHEOLOGY_DESCRIPTION[name])
     for name in ("rho", "phi", "p", "tau", "u"):
         put(name, np.asarray(fields[name]), UNITS[name], name)
-    for name, se in (getattr(fields, "rheology_se", None) or {}).items():
+    for name, se in rheology_se.items():
         put(f"{name}_se", se, RHEOLOGY_UNITS[name], RHEOLOGY_DESCRIPTION[name] + " (standard error)")
     coords: dict[str, Any] = dict(fields.mesh.coords())
     coords["i"] = list(AXES)
@@ -590,77 +659,67 @@ def rheology(fields: Fields, **kwargs: Any) -> xarray.Dataset:
 
 
 # ------------------------------------------------------------------------------------ one pass
-def _progress(snapshots: Iterator[Any], enabled: bool) -> Iterator[Any]:
-    """Yield the snapshots, with a rich progress line on stderr when ``enabled``."""
-    if not enabled:
-        yield from snapshots
-        return
-    from rich.console import Console
-    from rich.progress import Progress, TextColumn, TimeElapsedColumn
+class RheologySums(Consumer):
+    """The consumer of :func:`coarse_grain_rheology` (:class:`demcg.series.loop.Consumer`): per snapshot the
+    deposit (time-averaged, :attr:`average`), the kernel-gradient sums (summed, :attr:`gradients`; kernels
+    with an analytic gradient only) and Welford moments of its ``gamma_dot``, ``I``, ``mu`` (:attr:`moments`).
 
-    with Progress(TextColumn("coarse-graining (+ gradients)"), TextColumn("{task.completed} snapshots"),
-                  TimeElapsedColumn(), TextColumn("t = {task.fields[time]}"),
-                  console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task("cg", total=None, time="")
-        for snap in snapshots:
-            bar.update(task, time=f"{snap.time:g} s")
-            yield snap
-            bar.advance(task)
-
-
-class _Welford:
-    def __init__(self) -> None:
-        self.n = 0
-        self.mean: dict[str, FloatArray] = {}
-        self.m2: dict[str, FloatArray] = {}
-
-    def add(self, values: dict[str, FloatArray]) -> None:
-        self.n += 1
-        for k, x in values.items():
-            x = np.asarray(x, dtype=np.float64)
-            if self.n == 1:
-                self.mean[k] = x.copy()
-                self.m2[k] = np.zeros_like(x)
-                continue
-            delta = x - self.mean[k]
-            self.mean[k] += delta / self.n
-            self.m2[k] += delta * (x - self.mean[k])
-
-    def se(self) -> dict[str, FloatArray]:
-        if self.n < 2:
-            return {k: np.full_like(v, np.nan) for k, v in self.mean.items()}
-        # NaN-aware: a bin undefined in some snapshot gets NaN
-        return {k: np.sqrt(np.maximum(m2, 0.0) / (self.n - 1) / self.n) for k, m2 in self.m2.items()}
-
-
-def coarse_grain_rheology(
-    snapshot_or_iterable: Snapshot | Iterable[Snapshot],
-    mesh: MeshBase,
-    kernel: Any,
-    *,
-    contacts: str = "line",
-    sign: str = "tension",
-    fields: str | Iterable[str] | None = None,
-    progress: bool = False,
-    d: float | None = None,
-    rho_p: float | None = None,
-) -> Fields:
-    """:func:`demcg.coarse_grain` plus the kernel-gradient sums, in one pass over the snapshots.
-
-    Returns a :class:`~demcg.fields.Fields` whose ``gradients`` holds the (time-averaged) gradient
-    sums (``None`` for kernels without an analytic gradient: finite differences are used later) and,
-    for a series, ``rheology_se`` the standard errors across snapshots of the per-snapshot
-    ``gamma_dot``, ``I`` and ``mu`` (``d``, ``rho_p`` as in :func:`rheology_arrays`).
+    Parameters
+    ----------
+    fields_kw:
+        The keywords of every :class:`~demcg.fields.Fields` (kernel, sign, contacts, variables).
+    analytic:
+        Whether to compute the kernel-gradient sums (else finite differences of each snapshot's fields).
+    d, rho_p:
+        As for :func:`rheology_arrays`.
     """
-    from ..averaging import TimeAverager
-    from ..engine.items import CONTACT_MODES, effective_contact_mode
-    from ..fields import Fields, check_names, check_sign
-    from ..snapshot import Snapshot
 
-    names = check_names(fields)
-    check_sign(sign)
-    if contacts not in CONTACT_MODES:
-        raise ParameterError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {contacts!r}")
+    verb = "average"
+
+    def __init__(self, fields_kw: dict[str, Any], analytic: bool, d: float | None = None,
+                 rho_p: float | None = None) -> None:
+        self.fields_kw = dict(fields_kw)
+        self.analytic = analytic
+        self.d, self.rho_p = d, rho_p
+        self.info: SeriesInfo | None = None
+        self.mesh: MeshBase | None = None
+        self.average: TimeAverager | None = None
+        self.gradients: GradientSums | None = None
+        self.moments = Welford()
+
+    def prepare(self, info: SeriesInfo, job: Job) -> None:
+        self.info, self.mesh = info, job.mesh
+        self.average = TimeAverager(job.mesh.n_cells, dim=info.dim, empty_axis=info.empty_axis,
+                                    sign=self.fields_kw["sign"], names=self.fields_kw["variables"])
+
+    def single(self, snap: Snapshot, job: Job) -> tuple[()]:
+        assert self.average is not None
+        sums = job.deposit(snap)
+        self.average.add(sums, snap.time, dim=snap.dim)
+        g = gradient_sums(snap, job.mesh, job.kernel) if self.analytic else None
+        if g is not None:
+            self.gradients = g if self.gradients is None else self.gradients + g
+        one = Fields(sums, job.mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis, **self.fields_kw)
+        r = rheology_arrays(one, gradients=g, d=self.d, rho_p=self.rho_p)
+        self.moments.add({k: r[k] for k in ("gamma_dot", "I", "mu")})
+        return ()
+
+    def result(self) -> RheologyFields:
+        """The time-averaged fields with their gradient sums and rheology standard errors."""
+        avg, info, mesh = self.average, self.info, self.mesh
+        if avg is None or info is None or mesh is None:
+            raise ParameterError("no snapshots to coarse-grain (the series is empty)")
+        n = avg.n
+        return RheologyFields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
+                              n_snapshots=n, se=avg.standard_errors() if n > 1 else {},
+                              metadata=dict(info.metadata), **self.fields_kw,
+                              gradients=None if self.gradients is None else self.gradients.scaled(1.0 / n),
+                              rheology_se=self.moments.standard_errors() if n > 1 else {})
+
+
+def _gradient_kernel(mesh: MeshBase, kernel: Any) -> bool:
+    """Whether ``kernel`` has an analytic gradient (refused without one off a UniformGrid; a warning when the
+    truncated Gaussian's gradient is biased by more than 1e-3)."""
     from ..meshes.uniform import UniformGrid
 
     analytic = has_analytic_gradient(kernel)
@@ -676,44 +735,44 @@ def coarse_grain_rheology(
 
             warnings.warn(f"{kernel.name}: the analytic gradient of the truncated Gaussian misses the cutoff "
                           f"shell, a {100 * bias:.2g} % low bias in continuum velocity gradients; use cutoff=5 "
-                          "or Lucy for rheology", stacklevel=2)
-    common = {"kernel": kernel, "sign": sign, "contacts": effective_contact_mode(kernel, contacts),
-              "variables": names}
-    snaps: Iterator[Snapshot]
-    if isinstance(snapshot_or_iterable, Snapshot):
-        snaps = iter([snapshot_or_iterable])
-    elif isinstance(snapshot_or_iterable, str | bytes) or not isinstance(snapshot_or_iterable, Iterable):
+                          "or Lucy for rheology", stacklevel=3)
+    return analytic
+
+
+def coarse_grain_rheology(
+    snapshot_or_iterable: Snapshot | Iterable[Snapshot],
+    mesh: MeshBase,
+    kernel: Any,
+    *,
+    contacts: str = "line",
+    sign: str = "tension",
+    fields: str | Iterable[str] | None = None,
+    progress: bool = False,
+    d: float | None = None,
+    rho_p: float | None = None,
+) -> RheologyFields:
+    """:func:`demcg.coarse_grain` plus the kernel-gradient sums, in one pass over the snapshots (the series loop
+    :func:`demcg.series.run` with a :class:`RheologySums`).
+
+    Returns a :class:`RheologyFields`: the (time-averaged) fields, the (time-averaged) gradient sums
+    (``None`` for kernels without an analytic gradient: finite differences are used later) and, for a series,
+    the standard errors across snapshots of the per-snapshot ``gamma_dot``, ``I`` and ``mu`` (``d``, ``rho_p``
+    as in :func:`rheology_arrays`).
+    """
+    from ..api import checked_options
+    from ..series import run
+    from ..snapshot import Snapshot
+
+    _, common = checked_options(mesh, kernel, fields, contacts, sign, None, False)
+    analytic = _gradient_kernel(mesh, kernel)
+    if not isinstance(snapshot_or_iterable, Snapshot) and (isinstance(snapshot_or_iterable, str | bytes)
+                                                           or not isinstance(snapshot_or_iterable, Iterable)):
         raise ParameterError("coarse_grain_rheology takes a Snapshot or an iterable of Snapshots")
-    else:
-        snaps = iter(snapshot_or_iterable)
-    avg: TimeAverager | None = None
-    gtot: GradientSums | None = None
-    wel = _Welford()
-    meta: dict[str, Any] = {}
-    for snap in _progress(snaps, progress):
-        if not isinstance(snap, Snapshot):
-            raise ParameterError(f"the series holds a {type(snap).__name__}, not a Snapshot")
-        if avg is None:
-            meta = {"source": snap.source, "format": snap.format}
-            avg = TimeAverager(mesh.n_cells, dim=snap.dim, empty_axis=snap.empty_axis, sign=sign, names=names)
-        sums = mesh.deposit(snap, kernel, contacts=contacts)
-        avg.add(sums, snap.time, dim=snap.dim)
-        g = gradient_sums(snap, mesh, kernel) if analytic else None
-        if g is not None:
-            gtot = g if gtot is None else gtot + g
-        one = Fields(sums, mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis, **common)
-        one.gradients = g
-        r = rheology_arrays(one, d=d, rho_p=rho_p)
-        wel.add({k: r[k] for k in ("gamma_dot", "I", "mu")})
-    if avg is None:
-        raise ParameterError("no snapshots to coarse-grain (the series is empty)")
-    n = avg.n
-    se = avg.standard_errors() if n > 1 else {}
-    out = Fields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
-                 n_snapshots=n, se=se, metadata=meta, **common)
-    out.gradients = None if gtot is None else gtot.scaled(1.0 / n)
-    out.rheology_se = wel.se() if n > 1 else {}
-    return out
+    sums = RheologySums(common, analytic, d=d, rho_p=rho_p)
+    for _ in run(snapshot_or_iterable, sums, Job(mesh, kernel, contacts=contacts), progress=progress,
+                 label="coarse-graining (+ gradients)"):
+        pass
+    return sums.result()
 
 
 # ------------------------------------------------------------------------------------ profile CSV
@@ -728,6 +787,7 @@ def rheology_columns(fields: Fields, shear: str | None = None, mu_from: str = "t
 
     comp = shear if shear is not None else (None if mu_from == "tau" else mu_from)
     r = rheology_arrays(fields, shear=comp, d=d, rho_p=rho_p)
+    _, rheology_se = _unpack(fields, None)
     if mu_from != "tau" and "mu_shear" not in r:
         raise ParameterError(f"mu_from must be 'tau' or a shear component like 'xy', got {mu_from!r}")
     cols = columns(fields)
@@ -738,7 +798,7 @@ def rheology_columns(fields: Fields, shear: str | None = None, mu_from: str = "t
         cols.append((f"mu_{r['shear_component']}", r["mu_shear"], "1"))
     cols += [("rho_p", r["rho_p"], "kg/m^3"), ("d", r["d"], "m")]
     for name in ("gamma_dot", "I", "mu"):
-        se = fields.rheology_se.get(name)
+        se = rheology_se.get(name)
         if se is not None and (name != "mu" or mu_from == "tau"):
             cols.append((f"{name}_se", se, RHEOLOGY_UNITS[name]))
     meta: dict[str, Any] = {"gradient": r["method"], "mu": "tau/p" if mu_from == "tau" else f"|sigma_{comp}|/p"}

@@ -27,6 +27,7 @@ All widths are deposited from the same snapshot in one pass over the series (tim
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
+from ..series import Consumer, Job, SeriesInfo, TimeAverager
 
 FloatArray = NDArray[np.float64]
 
@@ -175,6 +177,87 @@ def _component(name: str) -> tuple[str, int | None]:
     return name, None
 
 
+class _WidthAverages(Consumer):
+    """Per snapshot, one deposit per kernel, each time-averaged (a :class:`~demcg.series.loop.Consumer`)."""
+
+    verb = "average"
+
+    def __init__(self, kernels: Sequence[Any]) -> None:
+        self.kernels = list(kernels)
+        self.averages: list[TimeAverager] = []
+
+    def prepare(self, info: SeriesInfo, job: Job) -> None:
+        self.averages = [TimeAverager(job.mesh.n_cells, dim=info.dim, empty_axis=info.empty_axis, names=("rho",))
+                         for _ in self.kernels]
+
+    def single(self, snap: Any, job: Job) -> tuple[()]:
+        for k, av in zip(self.kernels, self.averages, strict=True):
+            av.add(job.deposit(snap, k), snap.time, dim=snap.dim)
+        return ()
+
+
+def _check_names(axis: str, names: Sequence[str], tol: float) -> int:
+    from ..fields import FIELD_KIND
+
+    if axis not in AXES:
+        raise ParameterError(f"axis must be x, y or z, got {axis!r}")
+    for n in names:
+        base, comp = _component(n)
+        if base not in FIELD_KIND or (comp is None) != (FIELD_KIND[base] == "scalar"):
+            raise ParameterError(f"scan field {n!r} must be a scalar field or a vector component like u_x")
+    if not (tol > 0):
+        raise ParameterError(f"tol must be positive, got {tol!r}")
+    return AXES.index(axis)
+
+
+def _profile_grid(first: Any, ax: int, w_arr: FloatArray, bins: int | None, lower: float | None,
+                  upper: float | None) -> Any:
+    """The 1-D profile grid along axis ``ax`` (the other axes averaged) of the first snapshot's domain."""
+    from ..meshes.uniform import UniformGrid
+
+    lo3, hi3 = first.lower.copy(), first.upper.copy()
+    if lower is not None:
+        lo3[ax] = lower
+    if upper is not None:
+        hi3[ax] = upper
+    length = float(hi3[ax] - lo3[ax])
+    if not length > 0:
+        raise ParameterError("the profile range is empty")
+    nb = bins if bins is not None else max(8, int(math.ceil(length / (0.5 * float(w_arr[0])))))
+    if nb <= 0:
+        raise ParameterError("bins must be positive")
+    shape = [1, 1, 1]
+    shape[ax] = nb
+    others = tuple(a for k, a in enumerate(AXES) if k != ax)
+    return UniformGrid(lo3, hi3, shape, average=others)
+
+
+def _profiles(averages: Sequence[TimeAverager], names: Sequence[str], nb: int) -> dict[str, FloatArray]:
+    """name -> (K, B): the time-averaged profile of each field for each width."""
+    from ..fields import derive
+
+    profiles: dict[str, FloatArray] = {n: np.zeros((len(averages), nb)) for n in names}
+    for kk, av in enumerate(averages):
+        der = derive(av.mean_sums(), av.dim, av.empty_axis)
+        for n in names:
+            base, comp = _component(n)
+            a = np.asarray(der[base])
+            profiles[n][kk] = a if comp is None else a[:, comp]
+    return profiles
+
+
+def _changes(profiles: dict[str, FloatArray], bulk: NDArray[np.bool_]) -> dict[str, FloatArray]:
+    """name -> (K-1,): the relative change of the bulk profile per width step (module docstring)."""
+    changes: dict[str, FloatArray] = {}
+    for n, prof in profiles.items():
+        pb = prof[:, bulk]
+        scale = np.mean(np.abs(pb[:-1]), axis=1)
+        diff = np.mean(np.abs(np.diff(pb, axis=0)), axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            changes[n] = np.where(scale > 0, diff / np.where(scale > 0, scale, 1.0), np.nan)
+    return changes
+
+
 def scan_widths(
     snapshots: Iterable[Any],
     widths: ArrayLike | None = None,
@@ -195,7 +278,7 @@ def scan_widths(
     Parameters
     ----------
     snapshots:
-        A Snapshot or an iterable of them (one pass).
+        A Snapshot or an iterable of them (one pass of the series loop :func:`demcg.series.run`).
     widths:
         Gaussian standard deviations [m] (default d/4 .. 4d, sqrt(2) steps).
     axis:
@@ -213,22 +296,13 @@ def scan_widths(
     margin:
         Bulk bins lie at least this far inside the bed limits [m] (default 2 d).
     """
-    from ..averaging import TimeAverager
-    from ..fields import FIELD_KIND, derive
+    from ..fields import derive
     from ..kernels import Gaussian
-    from ..meshes.uniform import UniformGrid
+    from ..series import run
     from ..snapshot import Snapshot
     from .profiles import bed_limits
 
-    if axis not in AXES:
-        raise ParameterError(f"axis must be x, y or z, got {axis!r}")
-    ax = AXES.index(axis)
-    for n in names:
-        base, comp = _component(n)
-        if base not in FIELD_KIND or (comp is None) != (FIELD_KIND[base] == "scalar"):
-            raise ParameterError(f"scan field {n!r} must be a scalar field or a vector component like u_x")
-    if not (tol > 0):
-        raise ParameterError(f"tol must be positive, got {tol!r}")
+    ax = _check_names(axis, names, tol)
     it = iter([snapshots] if isinstance(snapshots, Snapshot) else snapshots)
     first = next(it, None)
     if first is None:
@@ -242,44 +316,18 @@ def scan_widths(
     w_arr = default_widths(d) if widths is None else np.sort(np.asarray(widths, dtype=np.float64))
     if w_arr.size < 3 or np.any(w_arr <= 0):
         raise ParameterError("need at least 3 positive widths")
-    lo3, hi3 = first.lower.copy(), first.upper.copy()
-    if lower is not None:
-        lo3[ax] = lower
-    if upper is not None:
-        hi3[ax] = upper
-    length = float(hi3[ax] - lo3[ax])
-    if not length > 0:
-        raise ParameterError("the profile range is empty")
-    nb = bins if bins is not None else max(8, int(math.ceil(length / (0.5 * float(w_arr[0])))))
-    if nb <= 0:
-        raise ParameterError("bins must be positive")
-    shape = [1, 1, 1]
-    shape[ax] = nb
-    others = tuple(a for k, a in enumerate(AXES) if k != ax)
-    grid = UniformGrid(lo3, hi3, shape, average=others)
+    grid = _profile_grid(first, ax, w_arr, bins, lower, upper)
     kernels = [Gaussian(float(w), cutoff=cutoff) for w in w_arr]
-    avgs: list[TimeAverager] = []
-    n_snap = 0
-    snap: Any = first
-    while snap is not None:
-        if not avgs:
-            avgs = [TimeAverager(grid.n_cells, dim=snap.dim, empty_axis=snap.empty_axis, names=("rho",))
-                    for _ in kernels]
-        for k, av in zip(kernels, avgs, strict=True):
-            av.add(grid.deposit(snap, k, contacts=contacts), snap.time, dim=snap.dim)
-        n_snap += 1
-        snap = next(it, None)
-    profiles: dict[str, FloatArray] = {n: np.zeros((w_arr.size, nb)) for n in names}
-    for kk, av in enumerate(avgs):
-        der = derive(av.mean_sums(), av.dim, av.empty_axis)
-        for n in names:
-            base, comp = _component(n)
-            a = np.asarray(der[base])
-            profiles[n][kk] = a if comp is None else a[:, comp]
+    avgs = _WidthAverages(kernels)
+    source = [first] if isinstance(snapshots, Snapshot) else itertools.chain([first], it)
+    for _ in run(source, avgs, Job(grid, kernels[0], contacts=contacts, kernels=kernels[1:])):
+        pass
+    n_snap = avgs.averages[0].n
+    profiles = _profiles(avgs.averages, names, grid.n_cells)
     coord = grid.axis_centers(ax)
     ref = int(np.argmin(np.abs(np.log(w_arr / d))))
     rho_ref = profiles["rho"][ref] if "rho" in profiles else np.asarray(
-        derive(avgs[ref].mean_sums(), avgs[ref].dim, avgs[ref].empty_axis)["rho"])
+        derive(avgs.averages[ref].mean_sums(), avgs.averages[ref].dim, avgs.averages[ref].empty_axis)["rho"])
     if not np.any(rho_ref > 0):
         raise ParameterError("the profile holds no particles")
     b_lo, b_hi = bed_limits(coord, rho_ref)
@@ -288,18 +336,13 @@ def scan_widths(
     if not bulk.any():
         raise ParameterError(f"no bulk bins: the bed [{b_lo:.4g}, {b_hi:.4g}] m is thinner than twice the "
                              f"margin {mg:.4g} m")
-    changes: dict[str, FloatArray] = {}
-    for n, prof in profiles.items():
-        pb = prof[:, bulk]
-        scale = np.mean(np.abs(pb[:-1]), axis=1)
-        diff = np.mean(np.abs(np.diff(pb, axis=0)), axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            changes[n] = np.where(scale > 0, diff / np.where(scale > 0, scale, 1.0), np.nan)
+    changes = _changes(profiles, bulk)
     metric = np.max(np.vstack(list(changes.values())), axis=0)
     plat, sug = plateau(metric, w_arr, tol)
     return WidthScan(widths=w_arr, d=float(d), axis=axis, coord=coord, profiles=profiles, bulk=bulk,
                      changes=changes, metric=metric, tol=float(tol), plateau=plat, suggested=sug,
-                     n_snapshots=n_snap, meta={"bed": (float(b_lo), float(b_hi)), "margin": mg, "bins": nb})
+                     n_snapshots=n_snap, meta={"bed": (float(b_lo), float(b_hi)), "margin": mg,
+                                               "bins": grid.n_cells})
 
 
 def plot_width_scan(scan: WidthScan, path: str | Path) -> Path:

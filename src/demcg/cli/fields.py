@@ -177,7 +177,8 @@ def _peek(series: Iterator[Snapshot], case: Path) -> tuple[Snapshot, Iterator[Sn
 def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
                series: Iterator[Snapshot]) -> Iterator[tuple[Any, Any]]:
     """``--scheduler``: a Dask client for the whole command and a series the workers can read."""
-    from ..parallel import SnapshotSeries, check_scheduler, is_serial, open_scheduler
+    from ..readers import SnapshotSeries
+    from ..series.schedulers import check_scheduler, is_serial, open_scheduler
 
     check_scheduler(scheduler)
     if is_serial(scheduler):
@@ -360,8 +361,8 @@ def fields_command(
 
 def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_average: bool, quiet: bool,
                    kw: dict[str, Any], resume: bool = False) -> None:
-    from ..api import _effective_contacts, coarse_grain
-    from ..parallel import fixed_particles_label
+    from ..api import _effective_contacts, coarse_grain, coarse_grain_each
+    from ..series import Skipped, fixed_particles_label
     from ..writers.vtk import write_pvd
 
     if output.suffix.lower() == ".nc":  # one netCDF file: the average over the selected times
@@ -380,19 +381,22 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
     if resume:
         for p in remove_stale_temporaries(output):
             _echo(f"removed stale temporary file {p}", quiet)
-    for snap in series:
-        if resume:
-            done = existing_output(output / f"fields_{_time_label(snap.time)}", target.n_cells, kern,
-                                   _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time,
-                                   fixed_particles_label(bool(kw.get("exclude_fixed"))))
-            if done is not None:
-                paths.append(done)
-                tlist.append(snap.time)
-                _echo(f"kept {done}", quiet)
-                continue
-        f = coarse_grain(snap, target, kern, **kw)
-        paths.append(f.to_vtk(output / f"fields_{_time_label(snap.time)}"))
-        tlist.append(snap.time)
+
+    def kept(snap: Snapshot) -> Path | None:
+        """--resume: the complete output of an earlier run for this snapshot's time."""
+        return existing_output(output / f"fields_{_time_label(snap.time)}", target.n_cells, kern,
+                               _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time,
+                               fixed_particles_label(bool(kw.get("exclude_fixed"))))
+
+    opts = {k: v for k, v in kw.items() if k != "standard_errors"}
+    for out in coarse_grain_each(series, target, kern, resume=kept if resume else None, **opts):
+        if isinstance(out, Skipped):
+            paths.append(out.done)
+            tlist.append(out.time)
+            _echo(f"kept {out.done}", quiet)
+            continue
+        paths.append(out.to_vtk(output / f"fields_{_time_label(out.times[0])}"))
+        tlist.append(out.times[0])
         _echo(f"wrote {paths[-1]}", quiet)
     pvd = write_pvd(paths, tlist, output / "fields.pvd")
     _echo(f"wrote {pvd} ({len(paths)} times)", quiet)

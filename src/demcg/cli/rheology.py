@@ -84,8 +84,7 @@ def rheology_command(
 
     f = coarse_grain_rheology(chain(), grid, kern, contacts=contacts, progress=not quiet, d=d, rho_p=rho_p)
     path = write_rheology_csv(f, output, shear=shear, mu_from=mu_from, d=d, rho_p=rho_p)
-    _echo(f"wrote {path} ({n} bins, {f.n_snapshots} snapshots, gradient: "
-          f"{'analytic' if f.gradients is not None else 'finite-difference'})", quiet)
+    _echo(f"wrote {path} ({n} bins, {f.n_snapshots} snapshots, gradient: {f.method})", quiet)
 
 
 def scan_width_command(

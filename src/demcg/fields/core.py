@@ -89,7 +89,8 @@ class Fields:
         Extra metadata (source, format, ...), copied into ``attrs``.
 
     Access a field as ``fields["p"]`` or ``fields.p`` (flat (C, ...) arrays in the mesh's cell order),
-    ``fields.grid("p")`` (shaped like the mesh) or ``fields.se["p"]``.
+    ``fields.grid("p")`` (shaped like the mesh) or ``fields.se["p"]``. The rheology of the fields (velocity
+    gradient, shear rate, inertial number, friction) is :func:`demcg.analysis.rheology.rheology`.
     """
 
     def __init__(
@@ -124,10 +125,6 @@ class Fields:
         self._data = derive(sums, self.dim, self.empty_axis, self.sign)
         self.se: dict[str, NDArray[Any]] = {k: np.asarray(v) for k, v in (se or {}).items()
                                              if k in self.variables}
-        #: kernel-gradient sums (:class:`demcg.analysis.rheology.GradientSums`) when computed, else None
-        self.gradients: Any = None
-        #: standard errors across snapshots of gamma_dot, I, mu (set by ``coarse_grain_rheology``)
-        self.rheology_se: dict[str, NDArray[Any]] = {}
 
     # ------------------------------------------------------------------ access
     @property
@@ -191,15 +188,6 @@ class Fields:
         if with_se:
             names += [f"{n}_se" for n in self.variables if n in self.se]
         return names
-
-    def rheology(self, **kwargs: Any) -> xarray.Dataset:
-        """Velocity gradient, strain rate, shear rate, inertial number I and friction mu as xarray.
-
-        See :func:`demcg.analysis.rheology.rheology` (keywords ``d``, ``rho_p``, ``shear``, ``gradients``).
-        """
-        from ..analysis.rheology import rheology
-
-        return rheology(self, **kwargs)
 
     # ------------------------------------------------------------------ outputs
     def to_xarray(self) -> xarray.Dataset:

@@ -48,7 +48,7 @@ slab, i.e. the solid fraction of the simulated layer, not the area fraction of d
 
 Time averages
 -------------
-A time-averaged :class:`Fields` (see :func:`demcg.coarse_grain` and :mod:`demcg.averaging`) derives its
+A time-averaged :class:`Fields` (see :func:`demcg.coarse_grain` and :mod:`demcg.series.averaging`) derives its
 fields from the *averaged* sums (as MercuryCG's ``-timeaverage``), and carries ``<name>_se``: the
 standard error across snapshots of the per-snapshot derived field, ``std(ddof=1)/sqrt(n)``; with one
 snapshot the standard errors are NaN (undefined).

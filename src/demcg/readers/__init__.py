@@ -136,14 +136,110 @@ def read(path: str | Path, time: TimeSpec = "latest", format: str | None = None,
 
 def read_series(
     path: str | Path, times: TimesSpec = "all", format: str | None = None, **options: Any
-) -> Iterator[Snapshot]:
+) -> SnapshotSeries:
     """Iterate over snapshots, one in memory at a time.
 
     ``times`` is ``"all"`` (default), ``"latest"``, a list of times [s] or indices, or a string such as
-    ``"4,4.5,5"`` or ``"4:5"``; see :func:`select_times`.
+    ``"4,4.5,5"`` or ``"4:5"``; see :func:`select_times`. The result is a :class:`SnapshotSeries`: an
+    iterator like a generator's, which also knows its path, format and selected times (so that its
+    length is known and Dask workers can read their own snapshots).
     """
-    p = Path(path)
-    fmt = format or detect_format(p)
-    mod = _module(fmt)
-    sel = select_times(mod.list_times(p, **options), times, p)
-    yield from mod.read_series(p, sel, **options)
+    return SnapshotSeries(path, times, format, **options)
+
+
+class SnapshotSeries(Iterator[Snapshot]):
+    """The snapshots of one case at the selected times, read one at a time: what :func:`read_series` returns.
+
+    An iterator (``next(series)``, ``for snap in series``), consumed once like a generator; the format is
+    detected and the times are selected when it is made, the snapshots are read as it is iterated.
+    ``len(series)`` is the number of snapshots still to come. It pickles as its description (path, format,
+    times, options; never a snapshot), and :meth:`part` / :meth:`read` give fresh readers of some of its
+    times, so that Dask workers read their snapshots themselves.
+
+    Parameters
+    ----------
+    path:
+        Case directory or DEM output file.
+    times:
+        Time selection, as for :func:`read_series` (``"all"``, ``"4:5"``, a list, ...).
+    format:
+        Reader name (default: detected).
+    first:
+        The first selected snapshot if it was already read (e.g. to build the grid); yielded first, not read
+        again here (a worker reading :meth:`part` reads it itself).
+    **options:
+        Passed to the reader.
+    """
+
+    def __init__(self, path: str | Path, times: TimesSpec = "all", format: str | None = None, *,
+                 first: Snapshot | None = None, **options: Any) -> None:
+        self.path = Path(path)
+        self.format = format or detect_format(self.path)
+        self.options = dict(options)
+        #: the selected output times [s], in reading order
+        self.times: list[float] = select_times(_module(self.format).list_times(self.path, **self.options),
+                                               times, self.path)
+        self._first = first
+        self._done = 0  # snapshots yielded so far
+        self._reading: Iterator[Snapshot] | None = None
+
+    @property
+    def started(self) -> bool:
+        """Whether a snapshot has been yielded (or the series closed)."""
+        return self._done > 0
+
+    @property
+    def remaining(self) -> list[float]:
+        """The times [s] of the snapshots still to come."""
+        return self.times[self._done:]
+
+    def __len__(self) -> int:
+        return len(self.times) - self._done
+
+    def __iter__(self) -> SnapshotSeries:
+        return self
+
+    def __next__(self) -> Snapshot:
+        if self._done >= len(self.times):
+            raise StopIteration
+        if self._done == 0 and self._first is not None:
+            snap, self._first = self._first, None
+        else:
+            if self._reading is None:
+                self._reading = _module(self.format).read_series(self.path, self.remaining, **self.options)
+            snap = next(self._reading)
+        self._done += 1
+        return snap
+
+    def close(self) -> None:
+        """Stop: nothing more is read or yielded (as ``generator.close()``)."""
+        self._done = len(self.times)
+        self._first = None
+        reading, self._reading = self._reading, None
+        close = getattr(reading, "close", None)
+        if callable(close):
+            close()
+
+    def part(self, times: Sequence[float]) -> SnapshotSeries:
+        """A new, unstarted series of ``times`` (a subset of :attr:`times`) of the same case, by absolute path."""
+        new = object.__new__(SnapshotSeries)
+        new.__setstate__({**self.__getstate__(), "times": [float(t) for t in times]})
+        return new
+
+    def read(self, time: float) -> Snapshot:
+        """Read the snapshot at ``time`` [s] (one of :attr:`times`)."""
+        return next(iter(_module(self.format).read_series(self.path, [float(time)], **self.options)))
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the description only: no snapshot, no open reader; the absolute path for processes elsewhere
+        return {"path": self.path.absolute(), "format": self.format, "options": dict(self.options),
+                "times": self.remaining}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._first = None
+        self._done = 0
+        self._reading = None
+
+    def __repr__(self) -> str:
+        return f"SnapshotSeries({str(self.path)!r}, {len(self)} of {len(self.times)} times, format={self.format!r})"

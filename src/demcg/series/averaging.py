@@ -6,8 +6,8 @@ smoothing in time (:class:`TimeSmoother`).
 * the running total of the sums (the mean fields are derived from the averaged sums, as MercuryCG's
   ``-timeaverage`` does: velocity and kinetic stress from the averaged density, momentum and momentum
   flux), and
-* Welford's running mean and sum of squared deviations of each requested *derived* field, for its
-  standard error across snapshots ``std(ddof=1) / sqrt(n)``.
+* Welford's running mean and sum of squared deviations of each requested *derived* field
+  (:class:`Welford`), for its standard error across snapshots ``std(ddof=1) / sqrt(n)``.
 
 Memory is bounded: a few arrays of the mesh size, whatever the number of snapshots. With ``n = 1``
 the standard errors are NaN (undefined), never 0.
@@ -16,7 +16,7 @@ the standard errors are NaN (undefined), never 0.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,13 +24,13 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from .engine.sums import Sums
-from .errors import ParameterError
-from .fields import check_names, check_sign, derive
+from ..engine.sums import Sums
+from ..errors import ParameterError
+from ..fields import check_names, check_sign, derive
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["SmoothedSums", "TimeAverager", "TimeSmoother"]
+__all__ = ["SmoothedSums", "TimeAverager", "TimeSmoother", "Welford"]
 
 
 @njit(cache=True)
@@ -41,6 +41,57 @@ def _welford(x: FloatArray, mean: FloatArray, m2: FloatArray, n: float) -> None:
         d = x[k] - mean[k]
         mean[k] += d / n
         m2[k] += d * (x[k] - mean[k])
+
+
+class Welford:
+    """Running mean and sum of squared deviations of named arrays, one sample (snapshot) at a time.
+
+    Welford's update in one pass (:meth:`add`), Chan, Golub & LeVeque's pairwise update to append another
+    run of samples (:meth:`merge`), and the standard error of the mean ``std(ddof=1) / sqrt(n)``
+    (:meth:`standard_errors`; NaN for fewer than two samples, and where a sample was NaN).
+    """
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.mean: dict[str, FloatArray] = {}
+        self.m2: dict[str, FloatArray] = {}
+
+    def add(self, values: Mapping[str, Any]) -> None:
+        """Add one sample of every array of ``values`` (the same names and shapes every time)."""
+        self.n += 1
+        for name, v in values.items():
+            x = np.ascontiguousarray(v, dtype=np.float64)
+            if self.n == 1:
+                self.mean[name] = x.copy()  # C-contiguous, so the flat views below write through
+                self.m2[name] = np.zeros(x.shape)
+                continue
+            _welford(x.reshape(-1), self.mean[name].reshape(-1), self.m2[name].reshape(-1), float(self.n))
+
+    def merge(self, other: Welford) -> None:
+        """Append the samples of ``other`` (taken after this one's); equal to adding them one by one to rounding
+        (bit for bit when ``other`` holds one sample)."""
+        if other.n == 0:
+            return
+        n = self.n + other.n
+        for name, x in other.mean.items():
+            if self.n == 0:
+                self.mean[name] = x.copy()
+                self.m2[name] = other.m2[name].copy()
+                continue
+            delta = x - self.mean[name]
+            if other.n == 1:  # exactly the update of add()
+                self.mean[name] += delta / n
+                self.m2[name] += delta * (x - self.mean[name])
+                continue
+            self.mean[name] += delta * (other.n / n)
+            self.m2[name] += other.m2[name] + delta * delta * (self.n * other.n / n)
+        self.n = n
+
+    def standard_errors(self) -> dict[str, FloatArray]:
+        """``std(ddof=1)/sqrt(n)`` of each array; NaN when ``n < 2``."""
+        if self.n < 2:
+            return {k: np.full_like(v, np.nan) for k, v in self.mean.items()}
+        return {k: np.sqrt(np.maximum(m2, 0.0) / (self.n - 1) / self.n) for k, m2 in self.m2.items()}
 
 
 #: fields without a standard error (booleans)
@@ -81,8 +132,7 @@ class TimeAverager:
         self.n = 0
         self.times: list[float] = []
         self._total = Sums.zeros(self.n_cells)
-        self._mean: dict[str, FloatArray] = {}
-        self._m2: dict[str, FloatArray] = {}
+        self._moments = Welford()
 
     def add(self, sums: Sums, time: float | None = None, dim: int | None = None) -> None:
         """Add one snapshot's sums (``dim``, when given, must match the first snapshot's)."""
@@ -92,14 +142,9 @@ class TimeAverager:
             raise ParameterError(f"cannot average a {dim}-D snapshot with {self.dim}-D ones")
         self._total += sums
         self.n += 1
-        derived = derive(sums, self.dim, self.empty_axis, self.sign) if self.names else {}
-        for name in self.names:
-            x = np.ascontiguousarray(derived[name], dtype=np.float64)
-            if self.n == 1:
-                self._mean[name] = x.copy()  # C-contiguous, so the flat views below write through
-                self._m2[name] = np.zeros(x.shape)
-                continue
-            _welford(x.reshape(-1), self._mean[name].reshape(-1), self._m2[name].reshape(-1), float(self.n))
+        if self.names:
+            derived = derive(sums, self.dim, self.empty_axis, self.sign)
+            self._moments.add({name: derived[name] for name in self.names})
         if time is not None:
             self.times.append(float(time))
 
@@ -120,30 +165,18 @@ class TimeAverager:
     def merge(self, other: TimeAverager) -> None:
         """Append the snapshots of ``other`` (taken after this one's) to this average.
 
-        Chan, Golub & LeVeque's pairwise update of the running means and squared deviations; equal to
-        adding ``other``'s snapshots one by one (:meth:`add`) to rounding. Used to combine the partial
-        averages of Dask tasks (:mod:`demcg.parallel`).
+        Chan, Golub & LeVeque's pairwise update of the running means and squared deviations
+        (:meth:`Welford.merge`); equal to adding ``other``'s snapshots one by one (:meth:`add`) to rounding,
+        bit for bit for one-snapshot averages. Used to combine the partial averages of Dask tasks
+        (:mod:`demcg.series.backends`).
         """
         if other.n == 0:
             return
         if (other.n_cells, other.dim, other.names) != (self.n_cells, self.dim, self.names):
             raise ParameterError("cannot merge averages of different meshes, dimensions or field selections")
-        n = self.n + other.n
         self._total += other._total
-        for name in self.names:
-            x = other._mean[name]
-            if self.n == 0:
-                self._mean[name] = x.copy()
-                self._m2[name] = other._m2[name].copy()
-                continue
-            delta = x - self._mean[name]
-            if other.n == 1:  # exactly the update of add(): merging one-snapshot averages is bit for bit serial
-                self._mean[name] += delta / n
-                self._m2[name] += delta * (x - self._mean[name])
-                continue
-            self._mean[name] += delta * (other.n / n)
-            self._m2[name] += other._m2[name] + delta * delta * (self.n * other.n / n)
-        self.n = n
+        self._moments.merge(other._moments)
+        self.n += other.n
         self.times.extend(other.times)
 
     def mean_sums(self) -> Sums:
@@ -154,13 +187,11 @@ class TimeAverager:
 
     def mean_of_derived(self) -> dict[str, FloatArray]:
         """Arithmetic mean across snapshots of each per-snapshot derived field (not the reported mean)."""
-        return {k: v.copy() for k, v in self._mean.items()}
+        return {k: v.copy() for k, v in self._moments.mean.items()}
 
     def standard_errors(self) -> dict[str, FloatArray]:
         """``std(ddof=1)/sqrt(n)`` of each per-snapshot derived field; NaN when ``n < 2``."""
-        if self.n < 2:
-            return {k: np.full_like(v, np.nan) for k, v in self._mean.items()}
-        return {k: np.sqrt(np.maximum(m2, 0.0) / (self.n - 1) / self.n) for k, m2 in self._m2.items()}
+        return self._moments.standard_errors()
 
     def state(self) -> dict[str, Any]:
         """A summary (number of snapshots and times) for metadata."""

@@ -1,0 +1,134 @@
+"""The one loop over a series of snapshots: :func:`run` feeds a consumer, here or on Dask, with one progress bar.
+
+:func:`run` takes the snapshots (one :class:`~demcg.snapshot.Snapshot`, a list, what
+:func:`demcg.read_series` returns, any iterable), a :class:`~demcg.series.loop.Consumer` (the analysis) and
+a :class:`~demcg.series.loop.Job` (mesh, kernel, contacts), and decides where the work runs:
+
+* serial (``scheduler=None``): the loop of :func:`demcg.series.loop.serial` here; a lazy series (anything
+  but a list or tuple) is read one snapshot ahead in a helper thread (:func:`prefetched`), so reading
+  overlaps the deposit;
+* a Dask ``scheduler`` and a mergeable consumer (a time average): runs of consecutive snapshots as Dask
+  tasks (:func:`demcg.series.backends.run_snapshot_tasks`);
+* a Dask ``scheduler`` and any other consumer (a smoothing in time, the fields of each snapshot, a single
+  snapshot): the snapshots are read and fed here, in order, and each one on a UniformGrid is split into
+  spatial blocks run on the cluster (:mod:`demcg.series.blocks`); one cluster or client for the series.
+
+The progress bar (rich, on stderr, transient) counts the snapshots against the series' length when it has
+one (``len()``), and shows the time of the last one done.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+from collections.abc import Callable, Iterable, Iterator, Sized
+from contextlib import contextmanager
+from dataclasses import replace
+from typing import Any
+
+from ..errors import ParameterError
+from ..snapshot import Snapshot
+from .backends import run_snapshot_tasks
+from .loop import Consumer, Job, serial
+from .schedulers import check_scheduler, open_scheduler
+
+__all__ = ["run", "prefetched", "progress_bar"]
+
+
+def prefetched(snapshots: Iterable[Snapshot]) -> Iterator[Snapshot]:
+    """Iterate ``snapshots`` while a helper thread reads the next one (one-slot prefetch).
+
+    At most two snapshots are alive: the one returned and the one being read. Exceptions of the
+    underlying iterator are re-raised here.
+    """
+    it = iter(snapshots)
+    done = object()
+
+    def step() -> Any:
+        return next(it, done)
+
+    with cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="demcg-prefetch") as pool:
+        fut = pool.submit(step)
+        while True:
+            item = fut.result()
+            del fut
+            if item is done:
+                return
+            fut = pool.submit(step)  # read the next snapshot while the caller works on this one
+            yield item
+            del item
+
+
+@contextmanager
+def progress_bar(enabled: bool, total: int | None, label: str = "coarse-graining"
+                 ) -> Iterator[Callable[[float], None] | None]:
+    """A rich progress bar on stderr; yields the per-snapshot callback (``None`` when disabled).
+
+    ``total``: the number of snapshots when known (else the count runs without a bar's end).
+    """
+    if not enabled:
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    columns = (TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("t = {task.fields[time]}"))
+    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task("cg", total=total, time="")
+
+        def step(t: float) -> None:
+            bar.update(task, time=f"{t:g} s")
+            bar.advance(task)
+
+        yield step
+
+
+def _as_iterable(snapshots: Snapshot | Iterable[Any]) -> Iterable[Any]:
+    return [snapshots] if isinstance(snapshots, Snapshot) else snapshots
+
+
+def run(snapshots: Snapshot | Iterable[Any], consumer: Consumer, job: Job, *, scheduler: Any = None,
+        progress: bool = False, label: str = "coarse-graining", prefetch: bool | None = None,
+        chunk: int | None = None, max_in_flight: int | None = None,
+        resume: Callable[[Snapshot], Any] | None = None) -> Iterator[Any]:
+    """Feed a series to ``consumer``; yield the outputs it streams (see the module doc for where it runs).
+
+    A generator: nothing is read (and no cluster started) before the first ``next()``.
+
+    Parameters
+    ----------
+    snapshots:
+        One Snapshot, or an iterable of them in order (read one at a time).
+    consumer:
+        The analysis (:class:`~demcg.series.loop.Consumer`); its results of the whole series stay on it.
+    job:
+        Mesh, kernel, contact attribution (``job.client`` is set here for block-split deposits).
+    scheduler:
+        ``None``/"serial", "threads", "processes", a Dask address or a ``distributed.Client``
+        (:mod:`demcg.series.schedulers`).
+    progress, label:
+        Show a rich progress bar on stderr, with this label.
+    prefetch:
+        Serial: read the next snapshot in a helper thread (default: for lazy iterables, i.e. anything but a
+        list or tuple).
+    chunk, max_in_flight:
+        Dask tasks over snapshots: consecutive snapshots per task, tasks in flight
+        (:func:`~demcg.series.backends.run_snapshot_tasks`).
+    resume:
+        Called with each snapshot; a result other than ``None`` marks it done by an earlier run (yielded as
+        :class:`~demcg.series.loop.Skipped`, not fed to the consumer). Not with Dask tasks over snapshots.
+    """
+    check_scheduler(scheduler)
+    source = _as_iterable(snapshots)
+    total = len(source) if isinstance(source, Sized) else None
+    with open_scheduler(scheduler) as client, progress_bar(progress, total, label) as step:
+        if client is not None and consumer.mergeable and resume is None and not isinstance(snapshots, Snapshot):
+            if not run_snapshot_tasks(client, source, consumer, job, chunk=chunk, max_in_flight=max_in_flight,
+                                      on_snapshot=step):
+                raise ParameterError("no snapshots to coarse-grain (the series is empty)")
+            return
+        if prefetch is None:
+            prefetch = not isinstance(source, list | tuple)
+        here = replace(job, client=client) if client is not None else job
+        yield from serial(prefetched(source) if prefetch else source, consumer, here, resume=resume,
+                          on_snapshot=step)
