@@ -64,6 +64,10 @@ def test_read_series_is_an_iterator_that_knows_its_times() -> None:
     first = demcg.read(DEMO, "first")
     u = SnapshotSeries(DEMO, "all", first=first)
     assert next(u) is first and [x.time for x in u] == pytest.approx([4.5, 4.75, 5.0], rel=1e-9)
+    v = demcg.read_series(DEMO, "all")
+    head = v.peek()
+    assert v.peek() is head and len(v) == 4 and not v.started  # peeking reads, but does not consume
+    assert next(v) is head and len(v) == 3 and v.started
     with pytest.raises(demcg.InputError, match="99"):
         demcg.read_series(DEMO, [99.0])  # the selection is checked when the series is made
 
@@ -93,7 +97,17 @@ def test_one_progress_bar_with_the_known_count(bars: list[dict[str, Any]]) -> No
     demcg.coarse_grain(iter(list(demcg.read_series(DEMO, "4.5:5"))), grid, k, progress=True)  # length unknown
     demcg.coarse_grain(demcg.read(DEMO, "latest"), grid, k, progress=True)
     assert [(b["total"], len(b["steps"])) for b in bars] == [(4, 4), (4, 4), (2, 2), (None, 3), (1, 1)]
-    assert bars[0]["steps"] == pytest.approx([4.25, 4.5, 4.75, 5.0], rel=1e-9) and bars[2]["label"] == "coarse-graining (+ gradients)"
+    assert bars[0]["steps"] == pytest.approx([4.25, 4.5, 4.75, 5.0], rel=1e-9)
+    assert bars[2]["label"] == "coarse-graining (+ gradients)"
+
+
+def test_the_cli_bars_know_the_count(bars: list[dict[str, Any]], tmp_path: Path) -> None:
+    """The commands hand the series on whole (the first snapshot peeked, not chained): the bar counts to 4."""
+    from demcg.cli import main
+
+    assert main(["profile", str(DEMO), "-o", str(tmp_path / "p.csv"), "--bins", "10", "-w", "1d", "-t", "all"]) == 0
+    assert main(["rheology", str(DEMO), "-o", str(tmp_path / "r.csv"), "--bins", "20", "-w", "0.5d"]) == 0
+    assert [(b["total"], len(b["steps"])) for b in bars] == [(4, 4), (4, 4)]
 
 
 # ------------------------------------------------------------------------------------------ checks

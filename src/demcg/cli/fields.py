@@ -164,13 +164,14 @@ def openfoam_mesh(case: Path) -> Any:
 
 
 def _peek(series: Iterator[Snapshot], case: Path) -> tuple[Snapshot, Iterator[Snapshot]]:
+    """The first snapshot, and the whole series again (a :class:`~demcg.readers.SnapshotSeries` keeps its length)."""
     try:
-        first = next(series)
+        first = series.peek() if isinstance(series, readers.SnapshotSeries) else next(series)
     except StopIteration:
         from ..errors import InputError
 
         raise InputError(case, "no snapshots for the selected times") from None
-    return first, itertools.chain([first], series)
+    return first, series if isinstance(series, readers.SnapshotSeries) else itertools.chain([first], series)
 
 
 @contextlib.contextmanager
@@ -185,7 +186,7 @@ def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
         yield None, series
         return
     with open_scheduler(scheduler) as client:
-        yield client, SnapshotSeries(case, times, first=first)
+        yield client, series if isinstance(series, SnapshotSeries) else SnapshotSeries(case, times, first=first)
 
 
 def _time_label(t: float) -> str:
@@ -545,7 +546,7 @@ def profile_command(
             _echo(f"wrote {png}", quiet)
         return
     with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
-        if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
+        if isinstance(series, readers.SnapshotSeries):  # its length is known (Dask: the workers read it)
             f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)
         else:
             next(series)  # the first snapshot again

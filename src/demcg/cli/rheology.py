@@ -55,17 +55,14 @@ def rheology_command(
     from .. import readers
     from ..analysis.rheology import coarse_grain_rheology, write_rheology_csv
     from ..meshes.uniform import UniformGrid
-    from .fields import make_kernel, parse_axis, parse_width
+    from .fields import _peek, make_kernel, parse_axis, parse_width
 
     ax = parse_axis(axis)
     if mu_from not in ("tau", shear):
         raise ParameterError(f"--mu must be tau or the --shear component ({shear}), got {mu_from!r}")
     if bins is not None and bins <= 0:
         raise ParameterError(f"--bins must be positive, got {bins}")
-    it = iter(readers.read_series(case, times))
-    first = next(it, None)
-    if first is None:
-        raise ParameterError(f"{case}: no snapshots for --times {times}")
+    first, series = _peek(readers.read_series(case, times), case)
     w = parse_width(width, first)
     kern = make_kernel(kernel, w, cutoff, None)
     lo, hi = first.lower.copy(), first.upper.copy()
@@ -77,12 +74,7 @@ def rheology_command(
     shape = [1, 1, 1]
     shape[ax] = n
     grid = UniformGrid(lo, hi, shape, average=tuple(a for k, a in enumerate(AXES) if k != ax))
-
-    def chain() -> Any:
-        yield first
-        yield from it
-
-    f = coarse_grain_rheology(chain(), grid, kern, contacts=contacts, progress=not quiet, d=d, rho_p=rho_p)
+    f = coarse_grain_rheology(series, grid, kern, contacts=contacts, progress=not quiet, d=d, rho_p=rho_p)
     path = write_rheology_csv(f, output, shear=shear, mu_from=mu_from, d=d, rho_p=rho_p)
     _echo(f"wrote {path} ({n} bins, {f.n_snapshots} snapshots, gradient: {f.method})", quiet)
 
@@ -111,14 +103,12 @@ def scan_width_command(
     from .. import readers
     from ..analysis.widthscan import parse_widths, plot_width_scan, scan_widths
     from ..writers.csv import write_table
+    from .fields import _peek
 
     if axis not in AXES:
         raise ParameterError(f"--axis must be x, y or z, got {axis!r}")
     names = [s.strip() for s in fields.split(",") if s.strip()]
-    it = iter(readers.read_series(case, times))
-    first = next(it, None)
-    if first is None:
-        raise ParameterError(f"{case}: no snapshots for --times {times}")
+    first, series = _peek(readers.read_series(case, times), case)
     if first.particles.n == 0:
         raise ParameterError(f"{case}: no particles in the first snapshot")
     d = float(np.mean(first.particles.diameter))
@@ -126,13 +116,8 @@ def scan_width_command(
     mg = None
     if margin is not None:
         mg = float(parse_widths(f"{margin},{margin},{margin}", d)[0])
-
-    def chain() -> Any:
-        yield first
-        yield from it
-
     lo, hi = (None, None) if range_ is None else range_
-    scan = scan_widths(chain(), w, axis=axis, d=d, names=names, tol=tol, margin=mg, lower=lo, upper=hi,
+    scan = scan_widths(series, w, axis=axis, d=d, names=names, tol=tol, margin=mg, lower=lo, upper=hi,
                        bins=bins, contacts=contacts)
     output.mkdir(parents=True, exist_ok=True)
     summary = scan.to_dict()
@@ -199,21 +184,14 @@ def write_openfoam_command(
     from ..fields import check_names, check_sign
     from ..meshes.openfoam import OpenFOAMMesh
     from ..writers.openfoam import write_openfoam
-    from .fields import make_kernel, parse_width
+    from .fields import _peek, make_kernel, parse_width
 
     check_sign(sign)
     names = list(check_names(fields))
     mesh = OpenFOAMMesh(case)
-    it = iter(readers.read_series(case, times))
-    first = next(it, None)
-    if first is None:
-        raise ParameterError(f"{case}: no snapshots for --times {times}")
+    first, series = _peek(readers.read_series(case, times), case)
     binning = kernel.strip().lower() in ("heaviside", "cells", "bin")
     kern = make_kernel(kernel, None if binning else parse_width(width, first), cutoff, None)
-
-    def chain() -> Any:
-        yield first
-        yield from it
 
     def write(f: Any, tdir: Any) -> list[Path]:
         extra = None
@@ -226,14 +204,14 @@ def write_openfoam_command(
     if rheology and binning:
         raise ParameterError("--rheology needs a smooth kernel (gaussian, lucy, linear) on an OpenFOAM mesh")
     if time_average:
-        f = coarse_grain_rheology(chain(), mesh, kern, sign=sign, contacts=contacts, progress=not quiet) \
-            if rheology else _plain(chain(), mesh, kern, sign, contacts, not quiet)
+        f = coarse_grain_rheology(series, mesh, kern, sign=sign, contacts=contacts, progress=not quiet) \
+            if rheology else _plain(series, mesh, kern, sign, contacts, not quiet)
         paths = write(f, time_dir)
         _echo(f"wrote {len(paths)} fields ({f.n_snapshots} snapshots averaged) into {paths[0].parent}", quiet)
         return
     if time_dir is not None:
         raise ParameterError("--time-dir applies to --time-average only")
-    for snap in chain():
+    for snap in series:
         f = coarse_grain_rheology(snap, mesh, kern, sign=sign, contacts=contacts) if rheology \
             else _plain(snap, mesh, kern, sign, contacts, False)
         paths = write(f, None)

@@ -152,7 +152,8 @@ class SnapshotSeries(Iterator[Snapshot]):
 
     An iterator (``next(series)``, ``for snap in series``), consumed once like a generator; the format is
     detected and the times are selected when it is made, the snapshots are read as it is iterated.
-    ``len(series)`` is the number of snapshots still to come. It pickles as its description (path, format,
+    ``len(series)`` is the number of snapshots still to come; :meth:`peek` reads the next one without
+    consuming it (e.g. to build a grid from the first snapshot). It pickles as its description (path, format,
     times, options; never a snapshot), and :meth:`part` / :meth:`read` give fresh readers of some of its
     times, so that Dask workers read their snapshots themselves.
 
@@ -165,8 +166,8 @@ class SnapshotSeries(Iterator[Snapshot]):
     format:
         Reader name (default: detected).
     first:
-        The first selected snapshot if it was already read (e.g. to build the grid); yielded first, not read
-        again here (a worker reading :meth:`part` reads it itself).
+        The first selected snapshot if it was already read (e.g. to build the grid): as if :meth:`peek` had
+        read it.
     **options:
         Passed to the reader.
     """
@@ -179,13 +180,13 @@ class SnapshotSeries(Iterator[Snapshot]):
         #: the selected output times [s], in reading order
         self.times: list[float] = select_times(_module(self.format).list_times(self.path, **self.options),
                                                times, self.path)
-        self._first = first
+        self._peeked = first  # read, not yet yielded
         self._done = 0  # snapshots yielded so far
         self._reading: Iterator[Snapshot] | None = None
 
     @property
     def started(self) -> bool:
-        """Whether a snapshot has been yielded (or the series closed)."""
+        """Whether a snapshot has been yielded (or the series closed); :meth:`peek` does not start it."""
         return self._done > 0
 
     @property
@@ -200,21 +201,25 @@ class SnapshotSeries(Iterator[Snapshot]):
         return self
 
     def __next__(self) -> Snapshot:
-        if self._done >= len(self.times):
-            raise StopIteration
-        if self._done == 0 and self._first is not None:
-            snap, self._first = self._first, None
-        else:
-            if self._reading is None:
-                self._reading = _module(self.format).read_series(self.path, self.remaining, **self.options)
-            snap = next(self._reading)
+        snap = self.peek()
+        self._peeked = None
         self._done += 1
         return snap
+
+    def peek(self) -> Snapshot:
+        """The next snapshot, without consuming it: the next ``next()`` yields it (``StopIteration`` at the end)."""
+        if self._peeked is None:
+            if self._done >= len(self.times):
+                raise StopIteration
+            if self._reading is None:
+                self._reading = _module(self.format).read_series(self.path, self.remaining, **self.options)
+            self._peeked = next(self._reading)
+        return self._peeked
 
     def close(self) -> None:
         """Stop: nothing more is read or yielded (as ``generator.close()``)."""
         self._done = len(self.times)
-        self._first = None
+        self._peeked = None
         reading, self._reading = self._reading, None
         close = getattr(reading, "close", None)
         if callable(close):
@@ -237,7 +242,7 @@ class SnapshotSeries(Iterator[Snapshot]):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._first = None
+        self._peeked = None
         self._done = 0
         self._reading = None
 
