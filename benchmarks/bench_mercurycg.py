@@ -120,13 +120,19 @@ def child(data: Path, n_snap: int, dask: bool) -> dict[str, Any]:
         f = demcg.coarse_grain(cycle, grid, kern)
     out["average"] = (c.cpu / n_snap, c.wall / n_snap)
     assert f.n_snapshots == n_snap
-    series = SnapshotSeries(data, "all")
-    series.times = [series.times[k % len(series.times)] for k in range(n_snap)]
+    def series() -> SnapshotSeries:
+        """The stored snapshots cycled to n_snap, read from the files (a fresh one each time: it is consumed)."""
+        s = SnapshotSeries(data, "all")
+        s.times = [s.times[k % len(s.times)] for k in range(n_snap)]
+        return s
+
+    lazy = series()
     with Clock() as c:
-        demcg.coarse_grain(iter(series), grid, kern)  # an iterator: serial path with the prefetch thread
+        demcg.coarse_grain(lazy, grid, kern)  # lazy: serial path with the prefetch thread
     out["pipeline"] = (c.cpu / n_snap, c.wall / n_snap)
+    lazy = series()
     with Clock() as c:
-        demcg.coarse_grain(iter(series), grid, kern, standard_errors=False, exclude_fixed=True)
+        demcg.coarse_grain(lazy, grid, kern, standard_errors=False, exclude_fixed=True)
     out["pipeline_nose"] = (c.cpu / n_snap, c.wall / n_snap)
     if dask:
         from demcg.series import open_scheduler
@@ -134,11 +140,13 @@ def child(data: Path, n_snap: int, dask: bool) -> dict[str, Any]:
         with open_scheduler("processes", n_workers=2) as client:
             demcg.coarse_grain(SnapshotSeries(data, [0, 1]), grid, kern, scheduler=client)  # warm the workers
             w0 = client.run(time.process_time)
+            lazy = series()
             with Clock() as c:
-                demcg.coarse_grain(series, grid, kern, scheduler=client)
+                demcg.coarse_grain(lazy, grid, kern, scheduler=client)
             w1 = client.run(time.process_time)
+            lazy = series()
             with Clock() as c2:
-                demcg.coarse_grain(series, grid, kern, scheduler=client, standard_errors=False, exclude_fixed=True)
+                demcg.coarse_grain(lazy, grid, kern, scheduler=client, standard_errors=False, exclude_fixed=True)
             w2 = client.run(time.process_time)
         out["dask2"] = (c.cpu / n_snap, c.wall / n_snap)
         out["dask2_workers_cpu"] = sorted((w1[k] - w0[k]) / n_snap for k in w1)
