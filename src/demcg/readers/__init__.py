@@ -10,7 +10,7 @@ Each reader module (``openfoam``, ``mercury``, ``lammps``, ``vtkfile``) satisfie
   requested time, in order, holding one in memory at a time.
 
 :func:`detect_format` asks the readers in the order of :data:`FORMATS`; :func:`reader` gives the module of
-a format. :func:`read_series` returns a :class:`Series`, which iterates like a generator and knows its
+a format. :func:`read_series` returns a :class:`SnapshotSeries`, which iterates like a generator and knows its
 path, format and times. Readers turn files into :class:`~demcg.snapshot.Snapshot` objects and nothing else.
 """
 
@@ -34,7 +34,7 @@ if TYPE_CHECKING:  # mypy checks that every reader module satisfies the contract
     _lammps: Reader = lammps
     _vtkfile: Reader = vtkfile
 
-__all__ = ["FORMATS", "Series", "reader", "detect_format", "list_times", "select_times", "read",
+__all__ = ["FORMATS", "SnapshotSeries", "Series", "reader", "detect_format", "list_times", "select_times", "read",
            "read_series"]
 
 #: reader modules, tried in this order by :func:`detect_format`
@@ -155,95 +155,122 @@ def read(path: str | Path, time: TimeSpec = "latest", format: str | None = None,
     return mod.read(p, sel[0], **options)
 
 
-def read_series(path: str | Path, times: TimesSpec = "all", format: str | None = None, **options: Any) -> Series:
+def read_series(
+    path: str | Path, times: TimesSpec = "all", format: str | None = None, **options: Any
+) -> SnapshotSeries:
     """Iterate over snapshots, one in memory at a time.
 
     ``times`` is ``"all"`` (default), ``"latest"``, a list of times [s] or indices, or a string such as
-    ``"4,4.5,5"`` or ``"4:5"``; see :func:`select_times`. The :class:`Series` returned iterates once, like
-    a generator, and reads nothing before it is first used.
+    ``"4,4.5,5"`` or ``"4:5"``; see :func:`select_times`. The result is a :class:`SnapshotSeries`: an
+    iterator like a generator's, which also knows its path, format and selected times (so that its
+    length is known and Dask workers can read their own snapshots).
     """
-    return Series(path, times, format, **options)
+    return SnapshotSeries(path, times, format, **options)
 
 
-class Series(Iterator[Snapshot]):
+class SnapshotSeries(Iterator[Snapshot]):
     """The snapshots of one case at the selected times, read one at a time: what :func:`read_series` returns.
 
-    It iterates once, exactly like a generator (``for snap in series``, ``next(series)``, ``close()``), and
-    says what it reads: :attr:`path`, :attr:`format`, :attr:`times`, :attr:`options`. Nothing is read
-    (not even the list of output times) before one of them, or the first snapshot, is asked for, so a bad
-    path or time selection is reported at that first use. ``len(series.times)`` is the number of
-    snapshots; a ``Series`` is deliberately not ``Sized`` (today's callers treat a sized iterable as a list).
-    :meth:`read` reads any one of the times again, independently of the iteration.
+    An iterator (``next(series)``, ``for snap in series``), consumed once like a generator; the format is
+    detected and the times are selected when it is made, the snapshots are read as it is iterated.
+    ``len(series)`` is the number of snapshots still to come; :meth:`peek` reads the next one without
+    consuming it (e.g. to build a grid from the first snapshot). It pickles as its description (path, format,
+    times, options; never a snapshot), and :meth:`part` / :meth:`read` give fresh readers of some of its
+    times, so that Dask workers read their snapshots themselves.
 
     Parameters
     ----------
-    path, times, format, **options:
-        As for :func:`read_series`.
+    path:
+        Case directory or DEM output file.
+    times:
+        Time selection, as for :func:`read_series` (``"all"``, ``"4:5"``, a list, ...).
+    format:
+        Reader name (default: detected).
+    first:
+        The first selected snapshot if it was already read (e.g. to build the grid): as if :meth:`peek` had
+        read it.
+    **options:
+        Passed to the reader.
     """
 
-    def __init__(self, path: str | Path, times: TimesSpec = "all", format: str | None = None,
-                 **options: Any) -> None:
+    def __init__(self, path: str | Path, times: TimesSpec = "all", format: str | None = None, *,
+                 first: Snapshot | None = None, **options: Any) -> None:
         self.path = Path(path)
-        #: the reader options (e.g. ``cloud=``, ``dt=``), passed to every reading call
-        self.options: dict[str, Any] = dict(options)
-        self._spec = times
-        self._format = format
-        self._times: list[float] | None = None
-        self._it: Iterator[Snapshot] | None = None
-        self._closed = False
-
-    @property
-    def format(self) -> str:
-        """The reader's name (one of :data:`FORMATS`; detected on first use unless given)."""
-        if self._format is None:
-            self._format = detect_format(self.path)
-        return self._format
-
-    @property
-    def times(self) -> list[float]:
-        """The selected output times [s], in reading order (listed on first use)."""
-        if self._times is None:
-            self._times = select_times(reader(self.format).list_times(self.path, **self.options), self._spec,
-                                       self.path)
-        return list(self._times)
+        self.format = format or detect_format(self.path)
+        self.options = dict(options)
+        #: the selected output times [s], in reading order
+        self.times: list[float] = select_times(reader(self.format).list_times(self.path, **self.options),
+                                               times, self.path)
+        self._peeked = first  # read, not yet yielded
+        self._done = 0  # snapshots yielded so far
+        self._reading: Iterator[Snapshot] | None = None
 
     @property
     def started(self) -> bool:
-        """Whether iteration has begun (or the series was closed): it can then not be restarted."""
-        return self._it is not None or self._closed
+        """Whether a snapshot has been yielded (or the series closed); :meth:`peek` does not start it."""
+        return self._done > 0
 
-    def __iter__(self) -> Series:
+    @property
+    def remaining(self) -> list[float]:
+        """The times [s] of the snapshots still to come."""
+        return self.times[self._done:]
+
+    def __len__(self) -> int:
+        return len(self.times) - self._done
+
+    def __iter__(self) -> SnapshotSeries:
         return self
 
     def __next__(self) -> Snapshot:
-        if self._closed:
-            raise StopIteration
-        if self._it is None:
-            try:
-                self._it = iter(reader(self.format).read_series(self.path, self.times, **self.options))
-            except BaseException:
-                self._closed = True  # like a generator that raised: finished
-                raise
-        return next(self._it)
+        snap = self.peek()
+        self._peeked = None
+        self._done += 1
+        return snap
+
+    def peek(self) -> Snapshot:
+        """The next snapshot, without consuming it: the next ``next()`` yields it (``StopIteration`` at the end)."""
+        if self._peeked is None:
+            if self._done >= len(self.times):
+                raise StopIteration
+            if self._reading is None:
+                self._reading = reader(self.format).read_series(self.path, self.remaining, **self.options)
+            self._peeked = next(self._reading)
+        return self._peeked
 
     def close(self) -> None:
-        """Stop the iteration and release the reader's open files (as ``generator.close()``)."""
-        self._closed = True
-        close = getattr(self._it, "close", None)
-        if close is not None:
+        """Stop: nothing more is read or yielded (as ``generator.close()``)."""
+        self._done = len(self.times)
+        self._peeked = None
+        reading, self._reading = self._reading, None
+        close = getattr(reading, "close", None)
+        if callable(close):
             close()
 
+    def part(self, times: Sequence[float]) -> SnapshotSeries:
+        """A new, unstarted series of ``times`` (a subset of :attr:`times`) of the same case, by absolute path."""
+        new = object.__new__(SnapshotSeries)
+        new.__setstate__({**self.__getstate__(), "times": [float(t) for t in times]})
+        return new
+
     def read(self, time: float) -> Snapshot:
-        """The snapshot at ``time`` [s], one of :attr:`times` to 1e-9 relative (read again, whatever the
-        iteration's state)."""
+        """Read the snapshot at ``time`` [s] (one of :attr:`times`)."""
         (t,) = select_times(self.times, float(time), self.path)
         return reader(self.format).read(self.path, t, **self.options)
 
     def __getstate__(self) -> dict[str, Any]:
-        if self._it is not None:
-            raise TypeError("a Series cannot be pickled once its iteration has begun")
-        return dict(self.__dict__)
+        # the description only: no snapshot, no open reader; the absolute path for processes elsewhere
+        return {"path": self.path.absolute(), "format": self.format, "options": dict(self.options),
+                "times": self.remaining}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._peeked = None
+        self._done = 0
+        self._reading = None
 
     def __repr__(self) -> str:
-        n = "?" if self._times is None else str(len(self._times))
-        return f"Series({str(self.path)!r}, {n} times, format={self._format!r})"
+        return f"SnapshotSeries({str(self.path)!r}, {len(self)} of {len(self.times)} times, format={self.format!r})"
+
+
+#: the former name of :class:`SnapshotSeries`
+Series = SnapshotSeries
