@@ -37,8 +37,10 @@ class Script:
 
 
 def script_candidates(folder: Path) -> list[Path]:
-    """Logs (``log.*``, ``*.log``) then input scripts (``in.*``, ``*.in``) of ``folder``, else of its parent."""
+    """Logs (``log.*``, ``*.log``) then input scripts (``in.*``, ``*.in``) of ``folder``, else of its parent
+    (of the absolute path: ``Path('.').parent`` is ``'.'``, so ``cd post && demcg info .`` found no log)."""
     out: list[Path] = []
+    folder = Path(folder).absolute()
     for d in (folder, folder.parent):
         try:
             names = sorted(d.iterdir())
@@ -95,9 +97,8 @@ def _command(sc: Script, w: list[str], dts: list[float]) -> None:
         sc.computes.setdefault(w[1], w[2:])
     elif w[0] == "fix" and len(w) >= 4:
         sc.fixes[w[1]] = w[2:]
-        if w[3] == "gravity" and len(w) >= 9 and w[5] == "vector":
-            vec = np.array([float(x) for x in w[6:9]])
-            g = float(w[4]) * vec / np.linalg.norm(vec) if np.linalg.norm(vec) > 0 else None
+        if w[3] == "gravity" and len(w) >= 6:
+            g = _gravity(w[4:])
             if g is not None and np.all(np.isfinite(g)):
                 sc.gravity = g
     elif w[0] == "boundary" and len(w) >= 4:
@@ -106,3 +107,32 @@ def _command(sc: Script, w: list[str], dts: list[float]) -> None:
         sc.pair_style = w[1]
         if w[1] == "gran" and sc.program is None:
             sc.program = "liggghts"
+
+
+def _gravity(w: list[str]) -> FloatArray | None:
+    """The gravity vector [m/s^2] of ``fix ID group gravity MAG STYLE ARGS`` (``w`` from ``MAG`` on): the
+    styles ``vector x y z``, ``spherical phi theta`` (polar angle theta from +z, degrees), ``chute angle``
+    (x-z plane, -z tilted towards +x) and ``vertical`` (-z in 3-D); None for an unknown style."""
+    mag, style, args = float(w[0]), w[1], [float(x) for x in w[2:5] if _is_number(x)]
+    if style == "vector" and len(args) >= 3:
+        vec = np.array(args[:3])
+    elif style == "spherical" and len(args) >= 2:
+        phi, theta = np.radians(args[0]), np.radians(args[1])
+        vec = np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+    elif style == "chute" and len(args) >= 1:
+        a = np.radians(args[0])
+        vec = np.array([np.sin(a), 0.0, -np.cos(a)])
+    elif style == "vertical":
+        vec = np.array([0.0, 0.0, -1.0])
+    else:
+        return None
+    norm = float(np.linalg.norm(vec))
+    return mag * vec / norm if norm > 0 else None
+
+
+def _is_number(x: str) -> bool:
+    try:
+        float(x)
+    except ValueError:
+        return False
+    return True

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from ...errors import InputError
 from ...snapshot import Contacts, Particles, Snapshot, Walls, minimum_image
 from ..script import Script
+from .balance import check_balance, missing_walls, zero_force_rows
 from .columns import PARTICLE_NAMES, local_schema, wall_fix_columns
 from .dump import DumpBlock
 from .local import LocalIndex
@@ -55,8 +56,14 @@ def build(block: DumpBlock, ser: DumpSeries, loc: LocalIndex, opts: dict[str, An
         meta["contact_file"] = str(cblock.path)
     elif loc.files["pair"]:
         notes.append(f"no pair contact block for step {block.timestep}")
+    zeroed = 0
     if overlap is not None:
         meta["contact_overlap"] = overlap
+        dead = zero_force_rows(contacts.force, overlap)
+        zeroed = int(np.count_nonzero(dead))
+        if zeroed:  # flagged, never silently used as zero forces: see balance.check_balance's warning
+            meta["contact_zero_force"] = zeroed
+            meta["contact_untrusted"] = np.nonzero(dead)[0]
 
     walls = Walls.empty()
     wall_names: list[str] = []
@@ -72,6 +79,14 @@ def build(block: DumpBlock, ser: DumpSeries, loc: LocalIndex, opts: dict[str, An
                                      else "lammps")
     gravity = opts.get("gravity")
     g = np.asarray(gravity, float).reshape(3) if gravity is not None else ser.script.gravity
+    absent = None if loc.opts.get("walls") is False else missing_walls(
+        ser.script.fixes, set(wall_names) if wblock is None else set(), wblock is not None)
+    if absent:
+        meta["walls_missing"] = absent
+    per_atom = meta["per_atom"]
+    total = np.column_stack([per_atom[k] for k in ("fx", "fy", "fz")]) if all(
+        k in per_atom for k in ("fx", "fy", "fz")) else None
+    meta.update(check_balance(particles, contacts, walls, g, total, zeroed, absent, str(block.path)))
     snap = Snapshot(time=float(time), particles=particles, contacts=contacts, walls=walls,
                     bounds=np.array([lo, hi]), periodic=periodic, dim=3, gravity=g, source=str(block.path),
                     format=program, wall_names=tuple(wall_names), metadata=meta)
@@ -312,6 +327,9 @@ def _pairs(cb: DumpBlock, loc: LocalIndex, p: Particles, rows_of: _IdRows, lo: F
     if b is None:
         x1, x2 = vec("x1", "y1", "z1"), vec("x2", "y2", "z2")
         b = x1 - x2 if (x1 is not None and x2 is not None) else p.position[i] - p.position[j]
+    else:  # rows LAMMPS's pair/local zeroed whole (force and branch): the branch from the positions
+        dead = np.all(b == 0.0, axis=1) & np.all(f_tot == 0.0, axis=1)
+        b[dead] = p.position[i[dead]] - p.position[j[dead]]
     b = minimum_image(b, L, periodic)
     r1, r2 = p.radius[i], p.radius[j]
     cp = vec("cx", "cy", "cz")
@@ -320,7 +338,12 @@ def _pairs(cb: DumpBlock, loc: LocalIndex, p: Particles, rows_of: _IdRows, lo: F
         cp = xi - (r1 / (r1 + r2))[:, None] * b
     else:
         cp = xi - minimum_image(xi - cp, L, periodic)
-    ov = d[:, cols["delta"]].copy() if "delta" in cols else r1 + r2 - np.linalg.norm(b, axis=1)
+    if "delta" in cols:
+        ov = d[:, cols["delta"]].copy()
+    elif "dist" in cols:
+        ov = r1 + r2 - d[:, cols["dist"]]
+    else:
+        ov = r1 + r2 - np.linalg.norm(b, axis=1)
     return Contacts(i, j, f_tot, b, cp), ov
 
 
