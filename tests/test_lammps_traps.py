@@ -124,3 +124,25 @@ def test_dot_in_the_dump_folder_finds_the_log_one_folder_up(tmp_path: Path, monk
     ab = demcg.read(run / "post", demcg.list_times(run / "post")[0])
     assert rel.time == ab.time and "time_unit" not in rel.metadata
     assert len(rel.contacts.i) == len(ab.contacts.i) > 0
+
+
+def test_without_a_log_the_step_numbers_and_the_ignored_contact_file_are_said(tmp_path: Path) -> None:
+    """No log or input anywhere: one line says the times are step numbers (and where it looked), one that the
+    gran/* contact file is ignored; the fields label their time 'step 8000', never seconds."""
+    post = tmp_path / "run" / "post"
+    post.mkdir(parents=True)
+    for f in POUR.glob("*.dump.gz"):
+        shutil.copy(f, post / f.name)
+    with pytest.warns(UserWarning) as rec:
+        times = demcg.list_times(post)
+        s = demcg.read(post, times[0])
+    text = [str(r.message) for r in rec]
+    assert any(f"no log (log.*, *.log) or input script (in.*, *.in) in {post} or {post.parent}: times are step "
+               "numbers" in t for t in text)
+    assert any(t.startswith(str(post / "pair_8000.dump.gz") + ": dump local file ignored") for t in text)
+    assert times == [8000.0] and s.metadata["time_unit"] == "timestep" and len(s.contacts.i) == 0
+    f = demcg.coarse_grain(s, demcg.UniformGrid([-10, -10, 0], [10, 10, 16], (1, 1, 4)), demcg.Heaviside())
+    assert f.time_unit == "step" and f.time_text(f.times[0]) == "step 8000"
+    with_log = demcg.coarse_grain(demcg.read(POUR, 8.0), demcg.UniformGrid([-10, -10, 0], [10, 10, 16], (1, 1, 4)),
+                                  demcg.Heaviside())
+    assert with_log.time_text(with_log.times[0]) == "t = 8 s"

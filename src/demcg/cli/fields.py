@@ -623,7 +623,7 @@ def profile_command(
     if plot is not None and values is not None:
         from ..plots import plot_profile
 
-        title = f"{f.n_snapshots} snapshots averaged" if f.n_snapshots > 1 else f"t = {f.times[0]:g} s"
+        title = f"{f.n_snapshots} snapshots averaged" if f.n_snapshots > 1 else f.time_text(f.times[0])
         png = plot_profile(plot, f.mesh.centers()[:, ax], values, se=se, axis=AXES[ax], name=plot_field, units=unit,
                            title=title)
         _echo(f"wrote {png}", quiet)

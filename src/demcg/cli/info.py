@@ -48,6 +48,11 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
         row = {"time": s["time"], "particles": s["particles"], "pair_contacts": s["pair_contacts"],
                "wall_contacts": s["wall_contacts"], "diameter_min": s["diameter_min"],
                "diameter_max": s["diameter_max"]}
+        if snap.metadata.get("force_balance") not in (None, "unchecked"):  # LAMMPS/LIGGGHTS: dumped f vs contacts
+            row["force_balance"] = snap.metadata["force_balance"]
+            row["force_balance_error"] = snap.metadata["force_balance_error"]
+        if snap.metadata.get("time_unit") == "timestep":
+            info["time_unit"] = "step"
         if "nSub" in snap.metadata:
             row["nsub"] = snap.metadata["nSub"]
             row["nsub_source"] = snap.metadata.get("nSub_source")
@@ -97,13 +102,19 @@ def _print(info: dict[str, Any]) -> None:
             head.add_row("walls", ", ".join(info["walls"]))
     con.print(head)
     tab = Table(title="selected times")
-    for col in ("time [s]", "particles", "pair contacts", "wall contacts", "d min [m]", "d max [m]", "nSub"):
+    balance = any("force_balance" in r for r in info["selected"])
+    tcol = "step (no dt known)" if info.get("time_unit") == "step" else "time [s]"
+    for col in (tcol, "particles", "pair contacts", "wall contacts", "d min [m]", "d max [m]", "nSub") + (
+            ("balance",) if balance else ()):
         tab.add_column(escape(col), justify="right")
     for r in info["selected"]:
-        tab.add_row(f"{r['time']:.10g}", str(r["particles"]), str(r["pair_contacts"]), str(r["wall_contacts"]),
-                    "-" if r["diameter_min"] is None else f"{r['diameter_min']:.6g}",
-                    "-" if r["diameter_max"] is None else f"{r['diameter_max']:.6g}",
-                    f"{r['nsub']} ({r['nsub_source']})" if "nsub" in r else "-")
+        cells = [f"{r['time']:.10g}", str(r["particles"]), str(r["pair_contacts"]), str(r["wall_contacts"]),
+                 "-" if r["diameter_min"] is None else f"{r['diameter_min']:.6g}",
+                 "-" if r["diameter_max"] is None else f"{r['diameter_max']:.6g}",
+                 f"{r['nsub']} ({r['nsub_source']})" if "nsub" in r else "-"]
+        if balance:
+            cells.append(str(r.get("force_balance", "-")))
+        tab.add_row(*cells)
     con.print(tab)
     if "check_forces" in info:
         ct = Table(title="recovered contact forces vs OpenFOAM f: max|sum - f| / max|f|", min_width=60)

@@ -203,6 +203,18 @@ class Fields:
         return units_of(name[:-3] if name.endswith("_se") else name, self.unit_system)
 
     @property
+    def time_unit(self) -> str:
+        """The unit of :attr:`times`: ``"step"`` when the run's times are step numbers (the reader knew no time
+        step, metadata ``time_unit`` ``"timestep"``), else the run's time unit (``"s"`` for SI runs)."""
+        if self.metadata.get("time_unit") == "timestep":
+            return "step"
+        return unit_label((0, 0, 1), self.unit_system)
+
+    def time_text(self, t: float) -> str:
+        """``"t = 9 s"``, or ``"step 70000"`` when the times are step numbers (never labelled in seconds)."""
+        return f"step {t:.10g}" if self.time_unit == "step" else f"t = {t:.10g} {self.time_unit}"
+
+    @property
     def length_unit(self) -> str:
         """The unit of the coordinates (``"m"`` for SI runs)."""
         return unit_label((0, 1, 0), self.unit_system)

@@ -40,10 +40,19 @@ def fixed_particles_label(exclude_fixed: bool) -> str:
     return "boundary (excluded)" if exclude_fixed else "particles"
 
 
+#: reader metadata keys a snapshot passes on to its fields when present (strings and numbers): the unit system,
+#: the time unit (``"timestep"`` when the times are step numbers), the LAMMPS/LIGGGHTS force balance
+CARRIED = ("unit_system", "time_unit", "force_balance", "force_balance_error", "force_balance_particles",
+           "force_balance_cause", "walls_missing", "contact_zero_force")
+
+
 def snapshot_metadata(snap: Snapshot, exclude_fixed: bool) -> dict[str, Any]:
-    """The metadata a snapshot gives its fields: source, format and how fixed particles were treated (a new
-    dict, no reference to the snapshot)."""
-    return {"source": snap.source, "format": snap.format, "fixed_particles": fixed_particles_label(exclude_fixed)}
+    """The metadata a snapshot gives its fields: source, format, how fixed particles were treated, and the
+    reader's :data:`CARRIED` keys it has (a new dict, no reference to the snapshot)."""
+    out: dict[str, Any] = {"source": snap.source, "format": snap.format,
+                           "fixed_particles": fixed_particles_label(exclude_fixed)}
+    out.update({k: snap.metadata[k] for k in CARRIED if isinstance(snap.metadata.get(k), str | int | float)})
+    return out
 
 
 def mesh_bounds(mesh: Any) -> np.ndarray | None:

@@ -7,6 +7,7 @@ are indexed lazily: the one named after the wanted step first, the others only w
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,7 @@ class LocalIndex:
         self.files: dict[str, list[Path]] = {"pair": [], "wall": []}
         self.index: dict[str, dict[int, tuple[Path, int]]] = {"pair": {}, "wall": {}}
         self.scanned: set[Path] = set()
+        self.unread: list[Path] = []  # dump local files found but not understood
         for kind, key in (("pair", "contacts"), ("wall", "walls")):
             spec = opts.get(key)
             if spec is False:
@@ -53,6 +55,15 @@ class LocalIndex:
             lkind = classify(b, self.script)
             if lkind is not None and lkind in auto:
                 self.files[lkind].append(f)
+            elif lkind is None:
+                self.unread.append(f)
+        if self.unread:  # never ignored without a word
+            f = self.unread[0]
+            more = f" (and {len(self.unread) - 1} more)" if len(self.unread) > 1 else ""
+            why = ("the log/input defines none of its computes" if self.script.files else
+                   "no log or input script next to the dumps or one folder up defines its computes")
+            warnings.warn(f"{f}{more}: dump local file ignored: its c_ID[k] columns cannot be told apart ({why}); "
+                          "put the log or input next to the dumps or one folder up, or give input= or contact_columns=", stacklevel=4)
 
     def find(self, kind: str, step: int) -> DumpBlock | None:
         """The parsed block of ``kind`` (``"pair"`` or ``"wall"``) at time step ``step``, None if absent."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import glob as _glob
 import re
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -143,7 +144,18 @@ def scan(path: Path, opts: dict[str, Any]) -> DumpSeries:
         times = [float(e.time) for e in entries if e.time is not None]  # 'ITEM: TIME' (dump_modify time yes)
     else:
         times = [float(f"{s * dt:.12g}") if dt is not None else float(s) for s in steps]
+        if dt is None:
+            warnings.warn(f"{path}: {_no_dt(folder, sfiles)}: times are step numbers (put the log or input "
+                          "next to the dumps or one folder up, or give dt= / input=)", stacklevel=1)
     return DumpSeries(entries, times, dt, script)
+
+
+def _no_dt(folder: Path, sfiles: Sequence[Path]) -> str:
+    """Why no time step is known, in words: no log / input found (where looked), or none with ``timestep``."""
+    if not sfiles:
+        here = folder.absolute()
+        return f"no log (log.*, *.log) or input script (in.*, *.in) in {here} or {here.parent}"
+    return f"no 'timestep' command in {', '.join(str(f) for f in sfiles)}"
 
 
 def nearest(avail: Sequence[float], t: float, path: Path) -> int:
