@@ -39,7 +39,7 @@ PENDING_API_MODULES = (
 INTERNAL_MODULES = re.compile(
     r"^demcg\.(__main__|_version|cli(\..*)?|engine|engine\.(?!sums$).*|analysis"
     r"|readers\.openfoam\.(binary|case|check|cloud|forces|lists|mesh|reconcile)|readers\.(text|script)"
-    r"|readers\.lammps\.(build|columns|dump|local|series))$"
+    r"|readers\.lammps\.(balance|build|columns|dump|local|series))$"
 )
 
 

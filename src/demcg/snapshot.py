@@ -212,6 +212,9 @@ class Snapshot:
     format: the input format name ("openfoam", "lammps", "liggghts", "mercury", "arrays", ...).
     wall_names: names of the walls indexed by ``walls.wall``.
     metadata: anything else a reader wants to keep (sub-step, contact model, ...).
+    atom_stress: (N, 3, 3) the program's own per-particle virial ``-1/2 sum_j b_ij (x) F_ij`` [Pa m^3]
+        (stress x volume, tension-positive; LAMMPS/LIGGGHTS ``compute stress/atom``), or ``None``. The
+        ``sigma_atom`` field coarse-grains it (the per-particle attribution of the contact stress).
     """
 
     time: float
@@ -227,6 +230,7 @@ class Snapshot:
     format: str = "arrays"
     wall_names: tuple[str, ...] = ()
     metadata: dict[str, Any] = field(default_factory=dict)
+    atom_stress: FloatArray | None = None
 
     def __post_init__(self) -> None:
         self.bounds = _f64(self.bounds, (2, 3))
@@ -323,6 +327,11 @@ class Snapshot:
             self._fail(f"walls.wall has {w.wall.shape[0]} entries, expected {k}")
         if k and (w.i.min() < 0 or w.i.max() >= n):
             self._fail(f"a wall contact names a particle index outside 0..{n - 1}")
+        if self.atom_stress is not None:
+            if self.atom_stress.shape != (n, 3, 3):
+                self._fail(f"atom_stress has shape {self.atom_stress.shape}, expected ({n}, 3, 3)")
+            if not np.all(np.isfinite(self.atom_stress)):
+                self._fail("atom_stress is not finite (NaN or inf)")
         if not np.all(np.isfinite(self.bounds)) or np.any(self.bounds[1] < self.bounds[0]):
             self._fail(f"domain bounds are invalid: {self.bounds.tolist()}")
         if self.dim not in (2, 3):

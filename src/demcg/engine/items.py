@@ -24,12 +24,13 @@ FloatArray = NDArray[np.float64]
 CHANNELS: dict[str, tuple[int, int]] = {
     "mass": (0, 1), "volume": (1, 1), "number": (2, 1), "diameter": (3, 1), "momentum": (4, 3),
     "momentum_flux": (7, 9), "contact_number": (16, 1), "fabric": (17, 9), "contact_stress": (26, 9),
-    "wall_stress": (35, 9), "wall_force": (44, 3),
+    "wall_stress": (35, 9), "wall_force": (44, 3), "atom_stress": (47, 9),
 }
-N_CHANNELS = 47
-#: channel groups [first, end) written by one kind of item: particles, pair contacts, walls. A mesh may keep
-#: one accumulator per group and allocate only those that are written (see :func:`sums_from_groups`).
-CHANNEL_GROUPS: tuple[tuple[int, int], ...] = ((0, 26), (26, 35), (35, 47))
+N_CHANNELS = 56
+#: channel groups [first, end) written by one kind of item: particles, pair contacts, walls, the per-particle
+#: virials of ``Snapshot.atom_stress``. A mesh may keep one accumulator per group and allocate only those that
+#: are written (see :func:`sums_from_groups`).
+CHANNEL_GROUPS: tuple[tuple[int, int], ...] = ((0, 26), (26, 35), (35, 47), (47, 56))
 N_PARTICLE_CHANNELS = 26  # channels 0..25 come from particle items
 CONTACT_MODES = ("line", "contact_point", "particles")
 
@@ -178,6 +179,9 @@ def prepare_items(snap: Snapshot, contacts: str = "line", exclude_fixed: bool = 
     pv[:, 17:26] = fab
     points: list[tuple[FloatArray, FloatArray, int]] = [
         (np.ascontiguousarray(pos[keep]), np.ascontiguousarray(pv[keep]), 0)]
+    if snap.atom_stress is not None:  # the program's per-particle virial, at the particle centres
+        points.append((np.ascontiguousarray(pos[keep]),
+                       np.ascontiguousarray(snap.atom_stress[keep].reshape(-1, 9)), CHANNELS["atom_stress"][0]))
     segments: list[tuple[FloatArray, FloatArray, FloatArray, int]] = []
 
     cs0 = CHANNELS["contact_stress"][0]

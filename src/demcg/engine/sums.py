@@ -21,6 +21,8 @@ name                      shape       definition
 ``wall_force``            (C, 3)      sum_w f_w G(x_c - p_w)    (Weinhart 2012's boundary force density)
 ``contact_number``        (C,)        sum_p z_p G(x_c - x_p), z_p pair contacts of p   [1/m^3]
 ``fabric``                (C, 3, 3)   sum_p sum_{c of p} n_c (x) n_c G(x_c - x_p)   [1/m^3]
+``atom_stress``           (C, 3, 3)   sum_p S_p G(x_c - x_p), S_p the program's per-particle virial
+                                      (``Snapshot.atom_stress``, stress x volume; 0 without one)   [Pa]
 ========================  ==========  ==========================================================
 
 ``f_c`` is the force on i by j and ``b_c = x_i - x_j`` (minimum image); for walls ``b_w = x_i - p_w``,
@@ -42,12 +44,12 @@ FloatArray = NDArray[np.float64]
 
 SUM_NAMES: tuple[str, ...] = (
     "mass", "volume", "number", "diameter", "momentum", "momentum_flux", "contact_stress",
-    "wall_stress", "wall_force", "contact_number", "fabric",
+    "wall_stress", "wall_force", "contact_number", "fabric", "atom_stress",
 )
 _TRAILING: dict[str, tuple[int, ...]] = {
     "mass": (), "volume": (), "number": (), "diameter": (), "momentum": (3,), "momentum_flux": (3, 3),
     "contact_stress": (3, 3), "wall_stress": (3, 3), "wall_force": (3,), "contact_number": (),
-    "fabric": (3, 3),
+    "fabric": (3, 3), "atom_stress": (3, 3),
 }
 
 
@@ -66,6 +68,7 @@ class Sums:
     wall_force: FloatArray
     contact_number: FloatArray
     fabric: FloatArray
+    atom_stress: FloatArray
 
     @classmethod
     def zeros(cls, n_cells: int) -> Sums:

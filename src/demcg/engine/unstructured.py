@@ -611,7 +611,7 @@ def _particle_values(snap: Snapshot) -> dict[str, FloatArray]:
     nn = np.einsum("ci,cj->cij", nrm, nrm)
     fabric = _accumulate(n, c.i, nn) + _accumulate(n, c.j, nn)
     mv = p.mass[:, None] * p.velocity
-    return {
+    out = {
         "mass": p.mass,
         "volume": p.volume,
         "number": np.ones(n),
@@ -621,6 +621,9 @@ def _particle_values(snap: Snapshot) -> dict[str, FloatArray]:
         "contact_number": z,
         "fabric": fabric,
     }
+    if snap.atom_stress is not None:
+        out["atom_stress"] = snap.atom_stress
+    return out
 
 
 def _contact_segments(snap: Snapshot) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,

@@ -22,6 +22,7 @@ from .vocab import (
     AXES,
     DESCRIPTION,
     FIELD_NAMES,
+    OPTIONAL,
     STRESSES,
     check_names,
     check_sign,
@@ -94,7 +95,8 @@ class Fields:
     se:
         Standard errors ``{name: array}`` of a time average (flat arrays, same shapes as the fields).
     variables:
-        The fields to output (default all); see :data:`FIELD_NAMES`.
+        The fields to output (default all but ``sigma_atom``, which is written when asked for); see
+        :data:`FIELD_NAMES`.
     metadata:
         Extra metadata (source, format, ...), copied into ``attrs``.
 
@@ -130,11 +132,22 @@ class Fields:
         self.empty_axis = empty_axis if dim == 2 else None
         self.contacts = contacts
         self.n_snapshots = int(n_snapshots)
-        self.variables = check_names(variables)
         self.metadata = dict(metadata or {})
+        self.variables = self._selection(variables)
         self._data = derive(sums, self.dim, self.empty_axis, self.sign)
         self.se: dict[str, NDArray[Any]] = {k: np.asarray(v) for k, v in (se or {}).items()
                                              if k in self.variables}
+
+    def _selection(self, variables: Iterable[str] | None) -> tuple[str, ...]:
+        """The output fields: the given ones, or the default ones (:func:`check_names`); a field that needs data
+        the snapshots lack (``sigma_atom`` without ``Snapshot.atom_stress``) is refused."""
+        names = check_names(variables)
+        lacking = [n for n in names if n in OPTIONAL and not self.metadata.get(OPTIONAL[n])]
+        if lacking:
+            raise ParameterError(f"field {lacking[0]} needs snapshots with a per-particle stress "
+                                 "(Snapshot.atom_stress: a LAMMPS/LIGGGHTS particle dump with the c_ID[1..6] columns "
+                                 "of a compute stress/atom, next to its log or input script); these have none")
+        return names
 
     # ------------------------------------------------------------------ access
     @property

@@ -87,5 +87,6 @@ def derive(
         "T": T,
         "coordination": _safe_div(sums.contact_number, number),
         "fabric": _safe_div(sums.fabric, number),
+        "sigma_atom": flip * np.array(sums.atom_stress, dtype=np.float64),
     }
     return out

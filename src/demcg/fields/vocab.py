@@ -28,12 +28,26 @@ name              unit    definition (``G`` the kernel, sums of :mod:`demcg.engi
                           (0 where ``rho == 0``)
 ``coordination``  1       ``contact_number / number`` (pair contacts per particle; 0 where n = 0)
 ``fabric``        1       ``fabric / number`` = per-particle mean of sum n (x) n (trace = coordination)
+``sigma_atom``    Pa      ``atom_stress`` = sum_p S_p G: the program's own per-particle virial (LAMMPS/
+                          LIGGGHTS ``compute stress/atom``, ``Snapshot.atom_stress``) at the particle
+                          centres, tension-positive. Written only when asked for (``fields=``), for
+                          snapshots that carry it; see "Per-particle stress" below
 ================  ======  ========================================================================
+
+Per-particle stress (``sigma_atom``)
+------------------------------------
+A second route to the contact stress that needs no contact file: each particle's virial
+``S_p = -1/2 sum_c b_c (x) f_c`` (half of each of its contacts, as the program computed it from the forces it
+integrated) is deposited at the particle centre, like ``contacts="particles"`` deposits the contact file.
+Its volume integral equals that of ``sigma_c``; locally it differs from the line-integral ``sigma_c`` by the
+attribution (O(d) smoothing near walls, free surfaces and sharp gradients). It is symmetric: LAMMPS writes
+six components, the off-diagonal ``xy`` being ``-1/2 sum b_x f_y``, i.e. ``sigma_c[y, x]``.
 
 Sign convention
 ---------------
 ``sign="tension"`` (default): Cauchy stress, tension-positive (a contact adds ``-f (x) b``);
-``sign="compression"`` (MercuryCG's): ``sigma_k``, ``sigma_c``, ``sigma_w`` and ``sigma`` are negated.
+``sign="compression"`` (MercuryCG's): ``sigma_k``, ``sigma_c``, ``sigma_w``, ``sigma`` and ``sigma_atom`` are
+negated.
 ``p`` (and ``p_k``, ``p_c``, ``p_w``), ``tau``, ``T`` and ``wall_force`` do not depend on it: ``p`` is always
 positive in compression. The convention is written into the metadata of every output
 (``attrs["sign"]``, the CSV line ``# sign: ...``, the VTK field data ``sign``).
@@ -63,7 +77,7 @@ from ..errors import ParameterError
 
 __all__ = [
     "FIELD_KIND", "FIELD_NAMES", "UNITS", "DIMENSIONS", "UNIT_SYSTEMS", "DESCRIPTION", "SIGNS", "STRESSES", "AXES",
-    "VTK_SYM_ORDER", "CSV_SYM_ORDER", "check_sign", "sign_label", "check_names", "in_plane_axes", "components",
+    "OPTIONAL", "VTK_SYM_ORDER", "CSV_SYM_ORDER", "check_sign", "sign_label", "check_names", "in_plane_axes", "components",
     "unit_label", "units_of",
 ]
 
@@ -73,6 +87,7 @@ FIELD_KIND: dict[str, str] = {
     "u": "vector", "occupied": "scalar", "sigma_k": "sym", "sigma_c": "tensor", "sigma_w": "tensor",
     "sigma": "tensor", "wall_force": "vector", "p": "scalar", "p_k": "scalar", "p_c": "scalar",
     "p_w": "scalar", "tau": "scalar", "T": "scalar", "coordination": "scalar", "fabric": "sym",
+    "sigma_atom": "sym",
 }
 #: every derived field, in output order
 FIELD_NAMES: tuple[str, ...] = tuple(FIELD_KIND)
@@ -82,7 +97,7 @@ UNITS: dict[str, str] = {
     "rho": "kg/m^3", "phi": "1", "n": "1/m^3", "d_mean": "m", "momentum": "kg/(m^2 s)", "u": "m/s",
     "occupied": "1", "sigma_k": "Pa", "sigma_c": "Pa", "sigma_w": "Pa", "sigma": "Pa",
     "wall_force": "N/m^3", "p": "Pa", "p_k": "Pa", "p_c": "Pa", "p_w": "Pa", "tau": "Pa",
-    "T": "m^2/s^2", "coordination": "1", "fabric": "1",
+    "T": "m^2/s^2", "coordination": "1", "fabric": "1", "sigma_atom": "Pa",
 }
 
 DESCRIPTION: dict[str, str] = {
@@ -95,6 +110,7 @@ DESCRIPTION: dict[str, str] = {
     "p_k": "kinetic pressure", "p_c": "contact pressure", "p_w": "wall contact pressure",
     "tau": "shear stress sqrt(s:s/2)", "T": "granular temperature", "coordination": "coordination number",
     "fabric": "fabric tensor (per particle)",
+    "sigma_atom": "per-particle virial stress (the program's compute stress/atom at the particle centres)",
 }
 
 #: dimension exponents (mass, length, time) of each derived field
@@ -103,7 +119,7 @@ DIMENSIONS: dict[str, tuple[int, int, int]] = {
     "u": (0, 1, -1), "occupied": (0, 0, 0), "sigma_k": (1, -1, -2), "sigma_c": (1, -1, -2),
     "sigma_w": (1, -1, -2), "sigma": (1, -1, -2), "wall_force": (1, -2, -2), "p": (1, -1, -2),
     "p_k": (1, -1, -2), "p_c": (1, -1, -2), "p_w": (1, -1, -2), "tau": (1, -1, -2), "T": (0, 2, -2),
-    "coordination": (0, 0, 0), "fabric": (0, 0, 0),
+    "coordination": (0, 0, 0), "fabric": (0, 0, 0), "sigma_atom": (1, -1, -2),
 }
 
 #: unit systems of the runs demcg reads (``Snapshot.metadata["unit_system"]``) and their base units of mass,
@@ -147,7 +163,9 @@ SIGNS: dict[str, str] = {
 }
 
 #: the stress fields (their sign follows ``sign``)
-STRESSES: tuple[str, ...] = ("sigma_k", "sigma_c", "sigma_w", "sigma")
+STRESSES: tuple[str, ...] = ("sigma_k", "sigma_c", "sigma_w", "sigma", "sigma_atom")
+#: fields written only when asked for, and only for snapshots carrying their data (the Fields metadata key)
+OPTIONAL: dict[str, str] = {"sigma_atom": "atom_stress"}
 
 
 def check_sign(sign: str) -> str:
@@ -163,9 +181,10 @@ def sign_label(sign: str) -> str:
 
 
 def check_names(names: str | Iterable[str] | None) -> tuple[str, ...]:
-    """Validate a ``fields=`` selection; ``None`` means every field. Returns the names in output order."""
+    """Validate a ``fields=`` selection; ``None`` means every field but the :data:`OPTIONAL` ones (which are
+    written only when asked for). Returns the names in output order."""
     if names is None:
-        return FIELD_NAMES
+        return tuple(n for n in FIELD_NAMES if n not in OPTIONAL)
     sel = [names] if isinstance(names, str) else list(names)
     sel = [s.strip() for item in sel for s in str(item).split(",") if s.strip()]
     bad = [s for s in sel if s not in FIELD_KIND]

@@ -105,7 +105,9 @@ def split_snapshot(snap: Snapshot, axis: int, b0: float, b1: float, halo: float)
                       p.mass[idx], p.density[idx], p.fixed[idx])
     cons = Contacts(new[c.i[csel]], new[c.j[csel]], c.force[csel], c.branch[csel], c.point[csel])
     walls = Walls(new[w.i[wsel]], w.force[wsel], w.point[wsel], w.branch[wsel], w.wall[wsel])
-    return replace(snap, particles=parts, contacts=cons, walls=walls, metadata=dict(snap.metadata))
+    stress = None if snap.atom_stress is None else snap.atom_stress[idx]
+    return replace(snap, particles=parts, contacts=cons, walls=walls, metadata=dict(snap.metadata),
+                   atom_stress=stress)
 
 
 def _split_axis(grid: Any, snap: Snapshot) -> int:

@@ -52,6 +52,8 @@ def snapshot_metadata(snap: Snapshot, exclude_fixed: bool) -> dict[str, Any]:
     out: dict[str, Any] = {"source": snap.source, "format": snap.format,
                            "fixed_particles": fixed_particles_label(exclude_fixed)}
     out.update({k: snap.metadata[k] for k in CARRIED if isinstance(snap.metadata.get(k), str | int | float)})
+    if snap.atom_stress is not None:  # what the sigma_atom field is made of (Fields refuses it otherwise)
+        out["atom_stress"] = str(snap.metadata.get("atom_stress_terms") or "Snapshot.atom_stress")
     return out
 
 

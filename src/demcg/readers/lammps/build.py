@@ -89,7 +89,8 @@ def build(block: DumpBlock, ser: DumpSeries, loc: LocalIndex, opts: dict[str, An
     meta.update(check_balance(particles, contacts, walls, g, total, zeroed, absent, str(block.path)))
     snap = Snapshot(time=float(time), particles=particles, contacts=contacts, walls=walls,
                     bounds=np.array([lo, hi]), periodic=periodic, dim=3, gravity=g, source=str(block.path),
-                    format=program, wall_names=tuple(wall_names), metadata=meta)
+                    format=program, wall_names=tuple(wall_names), metadata=meta,
+                    atom_stress=_atom_stress(meta, ser.script))
     return snap.validate()
 
 
@@ -284,6 +285,18 @@ def _per_atom_meta(c: _Columns, order: IntArray, script: Script,
                 s6 = np.column_stack([data[order, c.colidx[nm]] for nm in names])
                 meta.setdefault("atom_stress", {})[cid] = _sym(s6)
     return per_atom_walls
+
+
+def _atom_stress(meta: dict[str, Any], script: Script) -> FloatArray | None:
+    """``Snapshot.atom_stress``: the first ``compute stress/atom`` of the dump (its terms, e.g. ``c_sa: compute
+    stress/atom NULL pair``, in ``meta["atom_stress_terms"]``; without virial keywords it includes the
+    kinetic term), None without one."""
+    found = meta.get("atom_stress") or {}
+    if not found:
+        return None
+    cid = next(iter(found))
+    meta["atom_stress_terms"] = f"c_{cid}: compute {' '.join(script.computes[cid][1:])}"
+    return np.asarray(found[cid], dtype=np.float64)
 
 
 def _sym(s6: FloatArray) -> FloatArray:
