@@ -145,4 +145,19 @@ def test_without_a_log_the_step_numbers_and_the_ignored_contact_file_are_said(tm
     assert f.time_unit == "step" and f.time_text(f.times[0]) == "step 8000"
     with_log = demcg.coarse_grain(demcg.read(POUR, 8.0), demcg.UniformGrid([-10, -10, 0], [10, 10, 16], (1, 1, 4)),
                                   demcg.Heaviside())
-    assert with_log.time_text(with_log.times[0]) == "t = 8 s"
+    assert with_log.time_text(with_log.times[0]) == "t = 8 T (lj units)"  # in.pour has no 'units': lj
+
+
+def test_the_unit_system_comes_from_the_units_command(tmp_path: Path) -> None:
+    """The log's 'units' (or LAMMPS's default lj) goes into the metadata, the fields and their unit labels."""
+    s = demcg.read(POUR, 8.0)
+    assert s.metadata["unit_system"] == "lj"
+    f = demcg.coarse_grain(s, demcg.UniformGrid([-10, -10, 0], [10, 10, 16], (1, 1, 2)), demcg.Heaviside(),
+                           fields="rho,sigma_c")
+    assert f.unit_system == "lj" and f.unit("sigma_c") == "M L^-1 T^-2 (lj units)"
+    run = tmp_path / "si"
+    run.mkdir()
+    (run / "log.lammps").write_text((POUR / "log.lammps").read_text().replace("atom_style", "units si\natom_style", 1))
+    for g in POUR.glob("*.dump.gz"):
+        shutil.copy(g, run / g.name)
+    assert demcg.read(run, 8.0).metadata["unit_system"] == "si"

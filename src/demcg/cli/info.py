@@ -53,6 +53,8 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
             row["force_balance_error"] = snap.metadata["force_balance_error"]
         if snap.metadata.get("time_unit") == "timestep":
             info["time_unit"] = "step"
+        if isinstance(snap.metadata.get("unit_system"), str):
+            info["unit_system"] = snap.metadata["unit_system"]
         if "nSub" in snap.metadata:
             row["nsub"] = snap.metadata["nSub"]
             row["nsub_source"] = snap.metadata.get("nSub_source")
@@ -79,6 +81,13 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
     return info
 
 
+def _unit(info: dict[str, Any], dims: tuple[int, int, int]) -> str:
+    """The unit of ``dims`` (mass, length, time exponents) in the run's unit system (SI when unknown)."""
+    from ..fields.vocab import unit_label
+
+    return unit_label(dims, str(info.get("unit_system") or "si"))
+
+
 def _print(info: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.markup import escape
@@ -86,13 +95,20 @@ def _print(info: dict[str, Any]) -> None:
 
     con = Console()
     axes = "xyz"
+    length = _unit(info, (0, 1, 0))
+    if info.get("unit_system", "si") != "si":
+        head_units = f"{info['unit_system']} (quantities in the run's own units)"
+    else:
+        head_units = None
     head = Table(show_header=False, box=None)
     head.add_row("path", info["path"])
     head.add_row("format", info["format"] + (f" (cloud {info['cloud']})" if "cloud" in info else ""))
     head.add_row("output times", _fmt_times(info["times"]))
+    if head_units:
+        head.add_row("units", head_units)
     if "bounds" in info:
         lo, hi = info["bounds"]
-        head.add_row("domain", "  ".join(f"{axes[k]}: [{lo[k]:.6g}, {hi[k]:.6g}] m" for k in range(3)))
+        head.add_row("domain", "  ".join(f"{axes[k]}: [{lo[k]:.6g}, {hi[k]:.6g}] {length}" for k in range(3)))
         per = [axes[k] for k in range(3) if info["periodic"][k]]
         head.add_row("periodic", ", ".join(per) if per else "none")
         dim = f"{info['dim']}-D" + (f" (empty axis {axes[info['empty_axis']]})" if info.get("empty_axis") is not None
@@ -103,8 +119,9 @@ def _print(info: dict[str, Any]) -> None:
     con.print(head)
     tab = Table(title="selected times")
     balance = any("force_balance" in r for r in info["selected"])
-    tcol = "step (no dt known)" if info.get("time_unit") == "step" else "time [s]"
-    for col in (tcol, "particles", "pair contacts", "wall contacts", "d min [m]", "d max [m]", "nSub") + (
+    tcol = "step (no dt known)" if info.get("time_unit") == "step" else f"time [{_unit(info, (0, 0, 1))}]"
+    for col in (tcol, "particles", "pair contacts", "wall contacts", f"d min [{length}]", f"d max [{length}]",
+                "nSub") + (
             ("balance",) if balance else ()):
         tab.add_column(escape(col), justify="right")
     for r in info["selected"]:

@@ -34,6 +34,8 @@ class Script:
     gravity: FloatArray | None = None
     program: str | None = None
     boundary: tuple[str, str, str] | None = None
+    #: the ``units`` command's style (lj, real, metal, si, cgs, electron, micro, nano); None if none was read
+    units: str | None = None
 
 
 def script_candidates(folder: Path) -> list[Path]:
@@ -101,6 +103,8 @@ def _command(sc: Script, w: list[str], dts: list[float]) -> None:
             g = _gravity(w[4:])
             if g is not None and np.all(np.isfinite(g)):
                 sc.gravity = g
+    elif w[0] == "units" and len(w) >= 2:
+        sc.units = w[1].lower()
     elif w[0] == "boundary" and len(w) >= 4:
         sc.boundary = (w[1], w[2], w[3])
     elif w[0] == "pair_style" and len(w) >= 2 and sc.pair_style is None:

@@ -45,6 +45,7 @@ def build(block: DumpBlock, ser: DumpSeries, loc: LocalIndex, opts: dict[str, An
     particles = Particles(rows.ids, pos[order], vel[order], om[order], diam[order], mass[order], rho[order],
                           fixed[order])
     meta = _time_meta(block, ser, types[order], notes)
+    meta["unit_system"] = _unit_system(ser.script)
     per_atom_walls = _per_atom_meta(c, order, ser.script, meta)
     lo, hi, periodic = block.lo, block.hi, block.periodic
 
@@ -285,6 +286,14 @@ def _per_atom_meta(c: _Columns, order: IntArray, script: Script,
                 s6 = np.column_stack([data[order, c.colidx[nm]] for nm in names])
                 meta.setdefault("atom_stress", {})[cid] = _sym(s6)
     return per_atom_walls
+
+
+def _unit_system(script: Script) -> str:
+    """The run's unit system: the log/input's ``units`` command; LAMMPS's default ``lj`` for a log/input without
+    one; ``si`` (assumed, as for the documented runs) when no log/input was found."""
+    if script.units is not None:
+        return script.units
+    return "lj" if script.files and (script.computes or script.fixes or script.dt is not None) else "si"
 
 
 def _atom_stress(meta: dict[str, Any], script: Script) -> FloatArray | None:
