@@ -66,3 +66,18 @@ def test_star_import_works() -> None:
     ns: dict[str, object] = {}
     exec("from demcg import *", ns)  # noqa: S102
     assert "coarse_grain" in ns and "Gaussian" in ns
+
+
+def test_info_on_the_demo_loads_only_what_reading_needs() -> None:
+    """``demcg info`` on the bundled case (read, recover the forces, check them against f) needs numpy,
+    foamlib and rich, not the engine's compiler, the mesh or plotting libraries (numba's import and cache
+    load alone cost ~0.8 s)."""
+    setup = ("from demcg.cli import main\n"
+             "from demcg.readers.openfoam import demo_case\n"
+             "with contextlib.redirect_stdout(io.StringIO()):\n"
+             "    rc = main(['info', str(demo_case()), '--check-forces'])\n"
+             "assert rc == 0, rc")
+    loaded = set(_loaded(setup))
+    assert loaded.isdisjoint({"numba", "llvmlite", "pyvista", "vtk", "vtkmodules", "dask", "distributed",
+                              "matplotlib", "xarray", "pandas"}), loaded
+    assert {"numpy", "foamlib", "rich"} <= loaded

@@ -24,11 +24,11 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
+from . import walks
 
 __all__ = ["Arch", "parse_arch", "list_kind", "read_flat", "read_cloud", "read_compact", "read_nested"]
 
@@ -152,44 +152,6 @@ def read_compact(data: bytes, pos: int, kind: str, width: int, path: Path, arch:
     return d, vals, pos
 
 
-@numba.njit(cache=True)
-def _walk_nested(buf: NDArray[np.uint8], pos: int, n: int, item: int) -> tuple[NDArray[np.int64],
-                                                                                NDArray[np.int64], int, int]:
-    """Sub-list sizes and data offsets of ``n`` binary sub-lists ``k (bytes)`` (or a bare ``0``) from ``pos``.
-
-    Returns (counts, starts, end, error): end is the offset after the last sub-list; error is 0 on success,
-    else 1 + the index of the malformed entry.
-    """
-    counts = np.zeros(n, np.int64)
-    starts = np.zeros(n, np.int64)
-    size = buf.shape[0]
-    for e in range(n):
-        while pos < size and (buf[pos] == 32 or (9 <= buf[pos] <= 13)):
-            pos += 1
-        k = 0
-        digits = 0
-        while pos < size and 48 <= buf[pos] <= 57 and digits < 19:
-            k = 10 * k + (buf[pos] - 48)
-            pos += 1
-            digits += 1
-        if digits == 0:
-            return counts, starts, pos, e + 1
-        while pos < size and (buf[pos] == 32 or (9 <= buf[pos] <= 13)):
-            pos += 1
-        counts[e] = k
-        if k == 0 and not (pos < size and buf[pos] == 40):
-            starts[e] = pos
-            continue
-        if pos >= size or buf[pos] != 40:  # '('
-            return counts, starts, pos, e + 1
-        end = pos + 1 + k * item
-        if end >= size or buf[end] != 41:  # ')'
-            return counts, starts, pos, e + 1
-        starts[e] = pos + 1
-        pos = end + 1
-    return counts, starts, pos, 0
-
-
 def read_nested(data: bytes, pos: int, kind: str, width: int, path: Path, arch: Arch
                 ) -> tuple[NDArray[np.int64], NDArray[np.generic], int]:
     """A nested binary list of lists: per-entry counts (N,), flat values (M, width) and the end offset."""
@@ -201,7 +163,7 @@ def read_nested(data: bytes, pos: int, kind: str, width: int, path: Path, arch: 
     dtype = arch.dtype(kind)
     item = dtype.itemsize * width
     buf = np.frombuffer(data, np.uint8)
-    counts, starts, end, err = _walk_nested(buf, pos + 1, n, item)
+    counts, starts, end, err = walks.run(walks.binary_nested, n, buf, pos + 1, n, item)
     if err:
         raise InputError(path, f"binary list of lists: sub-list {err - 1} is not 'k (k x {item} bytes)' (arch {arch}): "
                                "the file is truncated or corrupted")

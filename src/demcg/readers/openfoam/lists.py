@@ -29,12 +29,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
 from . import binary as _bin
+from . import walks
 
 __all__ = [
     "FoamListFile",
@@ -417,58 +417,6 @@ def read_list(path: Path, width: int) -> NDArray[np.float64]:
     return parse_list_body(open_list(path), width)
 
 
-@numba.njit(cache=True)
-def _walk(tok: NDArray[np.float64], n: int, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64], int]:
-    """Walk the token stream ``k v.. | k nan v`` of a field-field; return counts, values, error.
-
-    error is 0 on success, else 1 + the index of the bad entry.
-    """
-    counts = np.zeros(n, np.int64)
-    starts = np.zeros(n, np.int64)
-    unif = np.zeros(n, np.bool_)
-    pos = np.int64(0)
-    total = np.int64(0)
-    ntok = tok.shape[0]
-    for e in range(n):
-        if pos >= ntok:
-            return counts, np.zeros((0, width)), e + 1
-        kf = tok[pos]
-        if not (kf >= 0.0) or kf != np.floor(kf) or kf > 2147483647.0:
-            return counts, np.zeros((0, width)), e + 1
-        k = np.int64(kf)
-        counts[e] = k
-        uniform = pos + 1 < ntok and np.isnan(tok[pos + 1])
-        if not uniform and k * width > ntok - pos - 1:
-            return counts, np.zeros((0, width)), e + 1
-        if uniform:
-            unif[e] = True
-            starts[e] = pos + 2
-            pos += 2 + width
-        else:
-            starts[e] = pos + 1
-            pos += 1 + k * width
-        if pos > ntok:
-            return counts, np.zeros((0, width)), e + 1
-        total += k
-    if pos != ntok:
-        return counts, np.zeros((0, width)), n + 1
-    vals = np.empty((total, width))
-    row = 0
-    for e in range(n):
-        k = counts[e]
-        s = starts[e]
-        if unif[e]:
-            for r in range(k):
-                for c in range(width):
-                    vals[row + r, c] = tok[s + c]
-        else:
-            for r in range(k):
-                for c in range(width):
-                    vals[row + r, c] = tok[s + r * width + c]
-        row += k
-    return counts, vals, 0
-
-
 def parse_field_field_body(f: FoamListFile, width: int, labels: bool = False
                            ) -> tuple[NDArray[np.int64], NDArray[Any]]:
     """Counts (N,) and flattened values (sum counts, width) of a ``labelFieldField`` /
@@ -482,14 +430,14 @@ def parse_field_field_body(f: FoamListFile, width: int, labels: bool = False
     if np.isinf(tok).any() or int(np.isnan(tok).sum()) != f.body.count(b"{"):
         raise _nonfinite(f)
     if f.uniform:  # N{k(...)}: one sub-list repeated
-        counts1, vals1, err = _walk(tok, 1, width)
+        counts1, vals1, err = walks.run(walks.field_field, tok.size, tok, 1, width)
         if err:
             raise InputError(f.path, "malformed uniform sub-list")
         n = max(f.count, 0)
         return np.full(n, counts1[0], np.int64), np.tile(vals1, (n, 1))
     if f.count < 0:
         raise InputError(f.path, "a list of lists needs its size before '('")
-    counts, vals, err = _walk(tok, f.count, width)
+    counts, vals, err = walks.run(walks.field_field, tok.size, tok, f.count, width)
     if err:
         where = "after the last entry" if err == f.count + 1 else f"in entry {err - 1}"
         raise InputError(f.path, f"malformed list of lists {where} (expected {f.count} sub-lists of "
