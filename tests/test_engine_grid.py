@@ -385,7 +385,8 @@ def test_3d_point_gauss_segments_along_and_near_the_axes(direction):
 @pytest.mark.parametrize("average", [("z",), ("x", "y")])
 def test_averaged_point_gauss_segments_equal_a_fine_midpoint_sum(average):
     """2-D map and 1-D profile point-mode Gaussian line integrals (the D < 3 closed-form path) against an
-    independent midpoint sum of the lower-dimensional truncated kernel over 200 000 points of the branch."""
+    independent midpoint sum of the lower-dimensional truncated kernel over 20 000 points of the branch (its
+    error: O(h) at the kernel's cut, measured 2.6e-7 and 4.7e-7 of the peak; 2e-6 asserted)."""
     kernel = Gaussian(0.5)
     grid = UniformGrid([-3, -3, -3], [5, 5.5, 6], (32, 34, 36))
     grid = UniformGrid(grid.lower, grid.upper, [1 if "xyz"[k] in average else grid.shape3[k] for k in range(3)],
@@ -400,14 +401,15 @@ def test_averaged_point_gauss_segments_equal_a_fine_midpoint_sum(average):
     snap = Snapshot.from_arrays(np.array([b, a]), 0.1, density=1.0, contact_i=[0], contact_j=[1],
                                 contact_force=[[1.0, 0.0, 0.0]], bounds=[[-10] * 3, [20] * 3])
     got = -grid.deposit(snap, kernel).contact_stress[:, 0, 0] / (b - a)[0]
-    s = (np.arange(200_000) + 0.5) / 200_000
+    s = (np.arange(20_000) + 0.5) / 20_000
     ref = np.zeros(len(X))
-    for chunk in np.array_split(s, 40):
+    for chunk in np.array_split(s, 8):
         pts = a[None, :] + chunk[:, None] * (b - a)[None, :]
         d2 = (((X[:, None, :] - pts[None, :, :]) * res) ** 2).sum(-1)
         ref += np.where(d2 < kernel.support ** 2, np.exp(-0.5 * d2 / 0.25), 0.0).sum(1)
     ref *= A / vavg / s.size
-    assert np.abs(got - ref).max() <= 2e-5 * ref.max()
+    print(f"max |got - ref| / max ref = {np.abs(got - ref).max() / ref.max():.2e}")
+    assert np.abs(got - ref).max() <= 2e-6 * ref.max()
 
 
 def test_deposit_into_a_running_sum_equals_the_sum_of_deposits():
