@@ -335,7 +335,7 @@ def fields_command(
     sign: str = sign_option(),
     contacts: str = contacts_option(),
     time_average: bool = typer.Option(False, "--time-average", help="Write one time-averaged file."),
-    select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
+    select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all but sigma_atom)."),
     quiet: bool = quiet_option(),
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     resume: bool = typer.Option(False, "--resume", help=_RESUME_HELP),
@@ -536,7 +536,7 @@ def profile_command(
     times: str = times_option("latest"),
     sign: str = sign_option(),
     contacts: str = contacts_option(),
-    select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
+    select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all but sigma_atom)."),
     quiet: bool = quiet_option(),
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
@@ -623,7 +623,7 @@ def profile_command(
     if plot is not None and values is not None:
         from ..plots import plot_profile
 
-        title = f"{f.n_snapshots} snapshots averaged" if f.n_snapshots > 1 else f"t = {f.times[0]:g} s"
+        title = f"{f.n_snapshots} snapshots averaged" if f.n_snapshots > 1 else f.time_text(f.times[0])
         png = plot_profile(plot, f.mesh.centers()[:, ax], values, se=se, axis=AXES[ax], name=plot_field, units=unit,
                            title=title)
         _echo(f"wrote {png}", quiet)
