@@ -102,7 +102,7 @@ def demcg_coarse_grain(*args: Any, **kw: Any) -> Any:
 def test_profile_csv_with_standard_errors(tmp_path: Path, fake_reader: list[Any],
                                           capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "profile.csv"
-    rc, _, err = run(["profile", "case", "--axis", "y", "--bins", "5", "--kernel", "heaviside",
+    rc, _, err = run(["profile", "case", "--axis", "y", "--bins", "5", "--kernel", "heaviside", "--range", "0", "0.1",
                       "--times", "all", "-o", path], capsys)
     assert rc == 0, err
     df = pd.read_csv(path, comment="#")
@@ -165,12 +165,12 @@ def test_demo_chute_profile_matches_the_api(tmp_path: Path, capsys: pytest.Captu
     from demcg.meshes.uniform import UniformGrid
 
     path = tmp_path / "chute.csv"
-    rc, _, err = run(["profile", DEMO, "--axis", "y", "--bins", "10", "--kernel", "heaviside",
-                      "--times", "4.75,5", "-o", path, "-q"], capsys)
-    assert rc == 0, err
-    df = pd.read_csv(path, comment="#")
     snaps = list(demcg.read_series(DEMO, "4.75,5"))
     s = snaps[-1]
+    rc, _, err = run(["profile", DEMO, "--axis", "y", "--bins", "10", "--kernel", "heaviside", "--range",
+                      str(s.lower[1]), str(s.upper[1]), "--times", "4.75,5", "-o", path, "-q"], capsys)
+    assert rc == 0, err
+    df = pd.read_csv(path, comment="#")
     grid = UniformGrid(s.lower, s.upper, (10,), average=("x", "z"))
     ref = coarse_grain(snaps, grid, Heaviside())
     np.testing.assert_allclose(df["p"], ref["p"], rtol=1e-12, atol=1e-9)

@@ -31,7 +31,7 @@ from .errors import ParameterError
 from .writers.atomic import atomic_path, mark
 
 __all__ = ["plot_bagnold", "plot_pressure", "plot_map", "plot_mui", "plot_profile", "plot_space_time",
-           "field_label", "save_figure"]
+           "field_label", "save_figure", "shade_cut"]
 
 _FS = {"title": 13, "label": 12, "tick": 10, "legend": 10}
 
@@ -78,8 +78,9 @@ def _style(ax: Axes, xlabel: str, ylabel: str, title: str | None = None) -> None
         ax.set_title(title, fontsize=_FS["title"])
 
 
-def _bagnold_label(f: BagnoldFit) -> str:
-    return f"fit: A={f.A:.3g}, h={f.h:.3g} m, $U_{{min}}$={f.U_min:.3g} m/s\n$R^2$={f.r2:.3f}, RMS={f.rms:.2g} m/s"
+def _bagnold_label(f: BagnoldFit, length: str = "m", speed: str = "m/s") -> str:
+    return (f"fit: A={f.A:.3g}, h={f.h:.3g} {length}, $U_{{min}}$={f.U_min:.3g} {speed}\n$R^2$={f.r2:.3f}, "
+            f"RMS={f.rms:.2g} {speed}")
 
 
 def plot_bagnold(
@@ -95,6 +96,10 @@ def plot_bagnold(
     title: str = "Chute flow: velocity profile and Bagnold fit",
     column: str = "u_x",
     labels: tuple[str, str] = ("coarse-grained", "DEM particles (binned)"),
+    axis: str = "y",
+    length_unit: str = "m",
+    speed_unit: str = "m/s",
+    excluded: Sequence[tuple[float, float]] = (),
 ) -> Path:
     """Velocity profile with its Bagnold fit; with raw binned DEM velocities, a second panel beside it.
 
@@ -110,13 +115,18 @@ def plot_bagnold(
         Particle velocities binned by depth (m, m/s) and their fit (Fig. 3b's "DEM" points).
     labels:
         Legend names of the two data sets. Points outside the fitted range are drawn hollow.
+    axis, length_unit, speed_unit:
+        The profile's axis name and the units of its coordinate and of the velocity (the labels).
+    excluded:
+        Stretches ``(lo, hi)`` of absolute coordinates left out of the fit because the kernel is cut there
+        (base, free surface): shaded grey.
     """
     yy, uu = np.asarray(y, float), np.asarray(u, float)
     has_raw = raw_y is not None and raw_u is not None
     fig = Figure(figsize=(11.0 if has_raw else 6.0, 6.4))
     axes = fig.subplots(1, 2 if has_raw else 1, sharey=True, squeeze=False)[0]
-    ylab = f"y - base [m] (base at y = {fit.base:.4g} m)"
-    xlab = field_label(column, "m/s")
+    ylab = f"{axis} - base [{length_unit}] (base at {axis} = {fit.base:.4g} {length_unit})"
+    xlab = field_label(column, speed_unit)
     yf = np.linspace(fit.base, fit.base + fit.h, 200)
     ax = axes[0]
     err = None if u_se is None else np.asarray(u_se, float)
@@ -126,7 +136,9 @@ def plot_bagnold(
     if (~used).any():
         ax.plot(uu[~used], yy[~used] - fit.base, "o", ms=4, mfc="none", color="tab:blue",
                 label=f"{labels[0]} (not fitted)", zorder=3)
-    ax.plot(fit.predict(yf), yf - fit.base, "-", color="tab:red", lw=2, label=_bagnold_label(fit))
+    ax.plot(fit.predict(yf), yf - fit.base, "-", color="tab:red", lw=2,
+            label=_bagnold_label(fit, length_unit, speed_unit))
+    shade_cut(ax, [(a - fit.base, b - fit.base) for a, b in excluded], yy - fit.base)
     if raw_fit is not None:
         ax.plot(raw_fit.predict(yf), yf - raw_fit.base, "--", color="tab:green", lw=1.5, label=f"fit of the {labels[1]}")
     ax.axhline(fit.h, color="gray", ls=":", lw=1)
@@ -142,7 +154,8 @@ def plot_bagnold(
             ax2.plot(ru[~rused], ry[~rused] - base, "s", ms=4, mfc="none", color="tab:orange",
                      label=f"{labels[1]} (not fitted)", zorder=3)
         if raw_fit is not None:
-            ax2.plot(raw_fit.predict(yf), yf - base, "-", color="tab:green", lw=2, label=_bagnold_label(raw_fit))
+            ax2.plot(raw_fit.predict(yf), yf - base, "-", color="tab:green", lw=2,
+                     label=_bagnold_label(raw_fit, length_unit, speed_unit))
         ax2.plot(fit.predict(yf), yf - fit.base, "--", color="tab:red", lw=1.5, label=f"fit of the {labels[0]}")
         ax2.axhline(fit.h, color="gray", ls=":", lw=1)
         _style(ax2, xlab, "", "DEM particle velocities")
@@ -150,6 +163,8 @@ def plot_bagnold(
     # the empty space above the bed (u = 0 where rho = 0) is cut off
     lo = float(np.nanmin(yy - fit.base)) if yy.size else 0.0
     axes[0].set_ylim(min(lo, 0.0) - 0.03 * fit.h, 1.2 * fit.h)
+    for a in axes:
+        a.xaxis.set_major_locator(MaxNLocator(5))
     fig.suptitle(title, fontsize=_FS["title"] + 1)
     return save_figure(fig, path)
 
@@ -164,6 +179,8 @@ def plot_pressure(
     scatter: Sequence[tuple[ArrayLike, ArrayLike]] = (),
     title: str = "Silo: pressure against depth, hydrostatic and Janssen laws",
     units: str = "Pa",
+    length_unit: str = "m",
+    excluded: Sequence[tuple[float, float]] = (),
 ) -> Path:
     """Pressure against depth below the fitted surface ``fit.y_s``, with both laws (paper Fig. 4b).
 
@@ -177,8 +194,10 @@ def plot_pressure(
         The Janssen fit (its ``hydrostatic`` attribute gives the hydrostatic law).
     scatter:
         ``(y, p)`` per output time, drawn as small grey points.
-    units:
-        Pressure units (``"N/m"`` for 2-D fields).
+    units, length_unit:
+        Pressure units (``"N/m"`` for 2-D fields) and the coordinates' unit.
+    excluded:
+        Stretches ``(lo, hi)`` of heights left out of the fit (the kernel cut by the floor): shaded grey.
     """
     yy, pp = np.asarray(y, float), np.asarray(p, float)
     fig = Figure(figsize=(7.0, 6.4))
@@ -190,21 +209,22 @@ def plot_pressure(
     ax.errorbar(fit.y_s - yy, pp, yerr=err, fmt="o", ms=4, color="tab:blue", capsize=2,
                 label="coarse-grained (time average)", zorder=3)
     dmax = float(np.nanmax(fit.y_s - yy))
-    slope_units = "Pa/m" if units == "Pa" else f"({units})/m"
+    slope_units = f"{units}/{length_unit}" if "/" not in units else f"({units})/{length_unit}"
     d = np.linspace(0.0, max(dmax, 1e-12), 300)
     h = fit.hydrostatic
     ax.plot(d, h.predict(h.y_s - d), "--", color="tab:red", lw=2,
             label=rf"hydrostatic fit: $\rho_b g$={h.rho_b_g:.4g} {slope_units}, $R^2$={fit.r2_hydrostatic:.3f}")
-    lam_txt = rf"$\lambda$={fit.lam:.3g}$\pm${fit.lam_se:.2g} m"
+    lam_txt = rf"$\lambda$={fit.lam:.3g}$\pm${fit.lam_se:.2g} {length_unit}"
     if fit.mu_w_K is not None:
         lam_txt += rf", $\mu_w K$={fit.mu_w_K:.3g}"
     ax.plot(d, fit.predict(fit.y_s - d), "-", color="tab:green", lw=2,
             label=f"Janssen: {lam_txt}, $R^2$={fit.r2:.3f}")
     if np.isfinite(fit.depth_part):
         ax.axvline(fit.depth_part, color="gray", ls=":", lw=1.5,
-                   label=f"fits differ by {100 * fit.part_tol:.0f} % from {fit.depth_part:.3g} m")
+                   label=f"fits differ by {100 * fit.part_tol:.0f} % from {fit.depth_part:.3g} {length_unit}")
+    shade_cut(ax, [(fit.y_s - b, fit.y_s - a) for a, b in excluded], fit.y_s - yy, vertical=False)
     ax.set_xlim(-0.05 * dmax, 1.03 * dmax)
-    _style(ax, "depth below the fitted surface [m]", f"pressure p [{units}]", title)
+    _style(ax, f"depth below the fitted surface [{length_unit}]", f"pressure p [{units}]", title)
     ax.legend(fontsize=_FS["legend"], loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False)
     return save_figure(fig, path)
 
@@ -357,9 +377,14 @@ def plot_profile(
     name: str = "u_x",
     units: str | None = None,
     title: str | None = None,
+    length_unit: str = "m",
+    cut: Sequence[tuple[float, float]] = (),
 ) -> Path:
-    """One field along a profile axis: the position [m] on the vertical axis, the field on the horizontal
-    one, and a +-1 standard-error band when ``se`` is given (time averages)."""
+    """One field along a profile axis: the position (``length_unit``) on the vertical axis, the field on the
+    horizontal one, and a +-1 standard-error band when ``se`` is given (time averages).
+
+    ``cut``: stretches ``(lo, hi)`` of the axis where the kernel is cut by a boundary (base, floor, free surface),
+    shaded grey and labelled so: the fields there are diluted by the part of the kernel outside the material."""
     c = np.asarray(coord, dtype=np.float64).reshape(-1)
     v = np.asarray(values, dtype=np.float64).reshape(-1)
     if v.shape != c.shape or (se is not None and np.asarray(se).reshape(-1).shape != c.shape):
@@ -370,9 +395,29 @@ def plot_profile(
     if se is not None:
         e = np.asarray(se, dtype=np.float64).reshape(-1)
         ax.fill_betweenx(c, v - e, v + e, color="C0", alpha=0.25, lw=0, label="± 1 standard error")
+    shade_cut(ax, cut, c)
+    if se is not None or cut:
         ax.legend(fontsize=_FS["legend"])
-    _style(ax, field_label(name, units), f"{axis} [m]", title)
+    ax.xaxis.set_major_locator(MaxNLocator(5))
+    _style(ax, field_label(name, units), f"{axis} [{length_unit}]", title)
     return save_figure(fig, path)
+
+
+def shade_cut(ax: Axes, cut: Sequence[tuple[float, float]], coord: ArrayLike | None = None,
+              vertical: bool = True) -> None:
+    """Shade the stretches ``cut`` (along the vertical axis, or the horizontal one) where the kernel is cut by a
+    boundary, clipped to ``coord``'s range, with one legend entry."""
+    c = None if coord is None else np.asarray(coord, float)
+    first = True
+    for lo, hi in cut:
+        if c is not None and c.size:
+            lo, hi = max(lo, float(np.nanmin(c))), min(hi, float(np.nanmax(c)))
+        if not hi > lo:
+            continue
+        span = ax.axhspan if vertical else ax.axvspan
+        span(lo, hi, color="0.5", alpha=0.2, lw=0, zorder=0,
+             label="kernel cut by a boundary (diluted)" if first else None)
+        first = False
 
 
 def plot_space_time(
@@ -386,6 +431,8 @@ def plot_space_time(
     units: str | None = None,
     title: str | None = None,
     cmap: str = "viridis",
+    length_unit: str = "m",
+    time_unit: str = "s",
 ) -> Path:
     """A series of profiles as a colour map: time [s] across, position [m] up, ``values`` of shape
     (times, positions) in colour (e.g. the outputs of :func:`demcg.time_smooth` on a profile grid)."""
@@ -400,6 +447,6 @@ def plot_space_time(
     mesh = ax.pcolormesh(t, c, np.ma.masked_invalid(v.T), shading="nearest", cmap=cmap)
     cb = fig.colorbar(mesh, ax=ax)
     cb.set_label(field_label(name, units), fontsize=_FS["label"] - 1)
-    _style(ax, "t [s]", f"{axis} [m]", title)
+    _style(ax, f"t [{time_unit}]", f"{axis} [{length_unit}]", title)
     ax.grid(False)
     return save_figure(fig, path)

@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import OptimizeWarning, brentq, curve_fit
 
 from ..errors import DemcgError, ParameterError
-from .profiles import bed_limits, bulk_value
+from .profiles import bed_limits, bulk_value, flow_base
 
 FloatArray = NDArray[np.float64]
 
@@ -211,6 +211,13 @@ class BagnoldFit:
         Coefficient of determination; RMS residual (m/s).
     n, y_range:
         Points used and their coordinate range (absolute ``y``, m).
+    base_source:
+        Where the base came from: ``"given"``, ``"density"`` (lowest half-bulk crossing) or ``"min(y)"``
+        (the CLI adds ``"fixed particles"``: the top of the run's fixed base particles).
+    wall_zone:
+        The layer (m) left out of the fit above the base and below the surface, where the kernel is cut.
+    fit_range:
+        The heights above the base (m) the fit used, ``[lo, hi]``.
     """
 
     A: float
@@ -226,6 +233,9 @@ class BagnoldFit:
     n: int
     y_range: tuple[float, float]
     column: str = "u_x"
+    base_source: str = "given"
+    wall_zone: float = 0.0
+    fit_range: tuple[float, float] = (0.0, math.inf)
 
     def predict(self, y: ArrayLike) -> FloatArray:
         """The fitted velocity (m/s) at absolute coordinates ``y`` (m)."""
@@ -242,12 +252,14 @@ def fit_bagnold(
     h: float | None = None,
     rho: ArrayLike | None = None,
     *,
-    base: float | None = None,
+    base: float | str | None = None,
     fit_h: bool = False,
     fit_range: tuple[float, float] | None = None,
     fraction: float = 0.5,
     rho_y: ArrayLike | None = None,
     column: str = "u_x",
+    wall_zone: float = 0.0,
+    base_source: str | None = None,
 ) -> BagnoldFit:
     """Fit ``u(y') = A (h^1.5 - (h - y')^1.5) + U_min`` with ``y' = y - base`` in ``[0, h]``.
 
@@ -265,7 +277,9 @@ def fit_bagnold(
         Density profile used to find the surface (and the default base); at ``rho_y`` if given, else at ``y``.
     base:
         Coordinate of the bottom of the flowing layer (m), e.g. the top of a corrugated base. Default: the
-        bottom of the bed from the density (lowest half-bulk crossing), else ``min(y)``.
+        bottom of the bed from the density (lowest half-bulk crossing), else ``min(y)``. ``"flow"``: the top of
+        the creeping layer over the base, the height of the largest shear rate in the lower half of the bed
+        (:func:`demcg.analysis.profiles.flow_base`; needs ``rho``), for bases the run does not mark.
     fit_h:
         Fit ``h`` too (starting from the value above); otherwise ``h`` is fixed and the fit is linear.
     fit_range:
@@ -276,6 +290,12 @@ def fit_bagnold(
         Coordinates of ``rho`` when they differ from ``y`` (e.g. raw binned velocities).
     column:
         Name of the velocity column (reported only).
+    wall_zone:
+        Leave out the heights within this distance (m) of the base and of the surface: the layers where the
+        coarse-graining kernel reaches across the base or the free surface and mixes the boundary in (use the
+        kernel's reach, e.g. ``cutoff * width`` of a Gaussian). ``fit_range`` narrows it further.
+    base_source:
+        How ``base`` was found, reported as :attr:`BagnoldFit.base_source` (default ``"given"``).
 
     Raises
     ------
@@ -288,9 +308,16 @@ def fit_bagnold(
     ok = np.isfinite(yy) & np.isfinite(uu)
     yy, uu = yy[ok], uu[ok]
     bottom, surface = _bed_from_density(yy, ok, rho, rho_y, fraction)
+    if isinstance(base, str):
+        if base != "flow" or bottom is None or surface is None:
+            raise ParameterError(f"base must be a coordinate or 'flow' (with rho), got {base!r}")
+        base, base_source = flow_base(yy, uu, bottom, surface), "shear-rate peak"
     if base is None:
+        base_source = "density" if bottom is not None else "min(y)"
         base = bottom if bottom is not None else (float(np.min(yy)) if yy.size else 0.0)
     base = float(base)
+    if not (math.isfinite(wall_zone) and wall_zone >= 0):
+        raise ParameterError(f"wall_zone must be a non-negative length, got {wall_zone:g}")
     h_source = "given"
     if h is None:
         if surface is not None:
@@ -305,7 +332,10 @@ def fit_bagnold(
     if not h > 0:
         raise ParameterError(f"flowing height h must be positive, got {h:g} m (base {base:g} m)")
     z = yy - base
-    lo, hi = 0.0, h
+    lo, hi = wall_zone, h - wall_zone
+    if not hi > lo:
+        raise ParameterError(f"Bagnold: the flowing layer ({h:g} m) is no thicker than the two wall zones of "
+                             f"{wall_zone:g} m (kernel reach) at its base and surface; use a narrower kernel")
     if fit_range is not None:
         lo, hi = max(lo, float(fit_range[0])), min(hi, float(fit_range[1]))
     sel = (z >= lo - 1e-12 * h) & (z <= hi + 1e-12 * h)
@@ -316,6 +346,7 @@ def fit_bagnold(
     return BagnoldFit(
         A=A, A_se=A_se, h=h, h_se=h_se, U_min=U_min, U_min_se=U_se, base=base, h_source=h_source,
         r2=r2, rms=rms, n=int(z.size), y_range=(float(ysel.min()), float(ysel.max())), column=column,
+        base_source=base_source or "given", wall_zone=float(wall_zone), fit_range=(float(lo), float(hi)),
     )
 
 
@@ -729,7 +760,23 @@ def mu_of_i(I: ArrayLike, mu_s: float, mu_2: float, I0: float) -> FloatArray:  #
 
 @dataclass(frozen=True)
 class MuIFit:
-    """Result of :func:`fit_mui` (dimensionless parameters); ``rms`` is in units of mu."""
+    """Result of :func:`fit_mui` (dimensionless parameters); ``rms`` is in units of mu.
+
+    Attributes
+    ----------
+    mu_s, mu_2, I0:
+        The parameters; a fixed one (``fixed``) keeps its given value with a NaN standard error; with
+        ``mu_s_only`` ``mu_2`` and ``I0`` are NaN.
+    unconstrained:
+        The fitted parameters the data do not determine: at a bound of the fit (``mu_s = 0``, ``mu_2 = mu_s``,
+        ``I0`` at the edge of its range), with a standard error larger than the value itself, or along a
+        degenerate direction of the Jacobian (e.g. a steady chute with ``mu = tan(theta)`` at every depth leaves
+        ``mu_2`` and ``I0`` free).
+    fixed:
+        The parameters held at given values.
+    bounds:
+        The bounds of the fit by parameter, ``[lo, hi]``.
+    """
 
     mu_s: float
     mu_s_se: float
@@ -741,14 +788,23 @@ class MuIFit:
     rms: float
     n: int
     I_range: tuple[float, float]
+    unconstrained: tuple[str, ...] = ()
+    fixed: tuple[str, ...] = ()
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def predict(self, I: ArrayLike) -> FloatArray:  # noqa: E741
-        """mu at inertial numbers ``I``."""
+        """mu at inertial numbers ``I`` (the constant ``mu_s`` for a ``mu_s_only`` fit)."""
+        if not math.isfinite(self.mu_2) or not math.isfinite(self.I0):
+            return np.full(np.shape(I), self.mu_s, dtype=np.float64)
         return mu_of_i(I, self.mu_s, self.mu_2, self.I0)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict."""
-        return _clean(asdict(self))
+        """JSON-ready dict (lists for ``unconstrained`` and ``fixed``, NaN as ``None``)."""
+        d = _clean({k: v for k, v in asdict(self).items() if k not in ("unconstrained", "fixed", "bounds")})
+        d["unconstrained"] = list(self.unconstrained)
+        d["fixed"] = list(self.fixed)
+        d["bounds"] = {k: [None if not math.isfinite(a) else a for a in v] for k, v in self.bounds.items()}
+        return d
 
 
 def _mask_points(
@@ -763,15 +819,143 @@ def _mask_points(
     return x[keep], y[keep]
 
 
+#: I0 is searched within this factor below the smallest and above the largest I of the data
+_I0_SPAN = 1e3
+
+
+def _mui_jacobian(ii: FloatArray, mu_s: float, mu_2: float, I0: float) -> FloatArray:
+    """d mu / d (mu_s, mu_2, I0) at ``ii``, columns in that order."""
+    frac = ii / (I0 + ii)
+    return np.column_stack([1.0 - frac, frac, -(mu_2 - mu_s) * ii / (I0 + ii) ** 2])
+
+
+def _mui_solve(ii: FloatArray, mm: FloatArray, free: list[str], values: dict[str, float],
+               i0_bounds: tuple[float, float], p0: tuple[float, float, float] | None) -> dict[str, float]:
+    """Least squares over the ``free`` parameters (bounded: mu_s >= 0, mu_2 - mu_s >= 0, log I0 in its range),
+    from several starts; returns all three parameters."""
+    from scipy.optimize import least_squares
+
+    lo_i0, hi_i0 = math.log(i0_bounds[0]), math.log(i0_bounds[1])
+    mu_lo, mu_hi = float(np.min(mm)), float(np.max(mm))
+
+    def unpack(q: FloatArray) -> tuple[float, float, float]:
+        v = dict(values)
+        k = 0
+        if "mu_s" in free:
+            v["mu_s"] = float(q[k])
+            k += 1
+        if "mu_2" in free:  # as the increment mu_2 - mu_s >= 0
+            v["mu_2"] = v["mu_s"] + float(q[k])
+            k += 1
+        if "I0" in free:
+            v["I0"] = math.exp(float(q[k]))
+        return v["mu_s"], v["mu_2"], v["I0"]
+
+    def resid(q: FloatArray) -> FloatArray:
+        return np.asarray(mu_of_i(ii, *unpack(q)) - mm, dtype=np.float64)
+
+    lb = [0.0] * ("mu_s" in free) + [0.0] * ("mu_2" in free) + [lo_i0] * ("I0" in free)
+    ub = [np.inf] * ("mu_s" in free) + [np.inf] * ("mu_2" in free) + [hi_i0] * ("I0" in free)
+    starts: list[list[float]] = []
+    seeds = [] if p0 is None else [p0]
+    for i0 in np.geomspace(float(ii.min()), float(ii.max()), 3):
+        seeds.append((max(mu_lo, 1e-3), max(mu_hi + 0.5 * (mu_hi - mu_lo), mu_lo + 1e-3), float(i0)))
+    for ms, m2, i0 in seeds:
+        q: list[float] = []
+        if "mu_s" in free:
+            q.append(max(ms, 1e-6))
+        if "mu_2" in free:
+            q.append(max(m2 - (ms if "mu_s" in free else values["mu_s"]), 1e-6))
+        if "I0" in free:
+            q.append(min(max(math.log(max(i0, 1e-300)), lo_i0 + 1e-9), hi_i0 - 1e-9))
+        starts.append(q)
+    best: tuple[float, FloatArray] | None = None
+    for q0 in starts:
+        sol = least_squares(resid, np.asarray(q0, float), bounds=(lb, ub), method="trf", x_scale="jac",
+                            xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=20000)
+        cost = float(np.sum(sol.fun**2))
+        if np.isfinite(cost) and (best is None or cost < best[0]):
+            best = (cost, sol.x)
+    if best is None:
+        raise DemcgError("mu(I) fit did not converge")
+    mu_s, mu_2, I0 = unpack(best[1])
+    return {"mu_s": mu_s, "mu_2": mu_2, "I0": I0}
+
+
+def _mui_identifiability(ii: FloatArray, mm: FloatArray, v: dict[str, float], free: list[str],
+                         i0_bounds: tuple[float, float]) -> tuple[dict[str, float], list[str]]:
+    """Standard errors of the free parameters (residual-scaled covariance) and those the data leave free."""
+    se = {k: float("nan") for k in ("mu_s", "mu_2", "I0")}
+    if not free:
+        return se, []
+    J = _mui_jacobian(ii, v["mu_s"], v["mu_2"], v["I0"])[:, [("mu_s", "mu_2", "I0").index(k) for k in free]]
+    res = mu_of_i(ii, v["mu_s"], v["mu_2"], v["I0"]) - mm
+    dof = ii.size - len(free)
+    s2 = float(np.sum(res**2)) / dof if dof > 0 else float("nan")
+    scale = np.maximum(np.linalg.norm(J, axis=0), 1e-300)
+    Js = J / scale
+    sv = np.linalg.svd(Js, compute_uv=False)
+    degenerate = sv.size == 0 or sv[-1] < 1e-8 * sv[0]
+    loose: list[str] = []
+    if not degenerate:
+        cov = np.linalg.inv(Js.T @ Js) / np.outer(scale, scale) * s2
+        for k, name in enumerate(free):
+            se[name] = _se(cov, k)
+    else:  # the directions with (near) zero singular values: the parameters they move
+        _, svals, vt = np.linalg.svd(Js, full_matrices=False)
+        null = vt[svals < 1e-8 * svals[0]]
+        loose += [name for k, name in enumerate(free) if np.any(np.abs(null[:, k]) > 0.1)]
+    span = math.log(i0_bounds[1] / i0_bounds[0])
+    gap = v["mu_2"] - v["mu_s"] <= 1e-9 * max(1.0, abs(v["mu_s"]))
+    at_bound = {"mu_s": v["mu_s"] <= 1e-9 * max(1.0, abs(v["mu_2"])) or ("mu_2" not in free and gap),
+                "mu_2": v["mu_2"] - v["mu_s"] <= 1e-9 * max(1.0, abs(v["mu_s"])),
+                "I0": min(math.log(v["I0"] / i0_bounds[0]), math.log(i0_bounds[1] / v["I0"])) < 1e-3 * span}
+    for name in free:
+        big = not math.isfinite(se[name]) or se[name] > abs(v[name])
+        if at_bound[name] or big:
+            loose.append(name)
+    if len(free) > 1 and ({"mu_2", "I0"} & set(free)) and not _resolves_i_dependence(mm, res, len(free)):
+        loose += [n for n in ("mu_2", "I0") if n in free]  # the data are as well described by a constant mu
+    if "mu_2" in loose and "I0" in free and "I0" not in loose:  # I0 is meaningless without a plateau mu_2
+        loose.append("I0")
+    if at_bound["mu_2"] and "I0" in free and "I0" not in loose:
+        loose.append("I0")
+    return se, [n for n in ("mu_s", "mu_2", "I0") if n in loose]
+
+
+def _resolves_i_dependence(mm: FloatArray, res: FloatArray, k: int, alpha: float = 0.05) -> bool:
+    """F-test of the ``k``-parameter mu(I) fit (residuals ``res``) against a constant mu: does the law describe
+    the data significantly better (p < ``alpha``)? A steady chute at one angle (mu = tan(theta)) does not."""
+    from scipy.stats import f as f_dist
+
+    n = mm.size
+    rss1 = float(np.sum(res**2))
+    rss0 = float(np.sum((mm - mm.mean()) ** 2))
+    if n <= k or rss0 <= 0:
+        return False
+    if rss1 <= 1e-30 * rss0:
+        return True
+    F = ((rss0 - rss1) / (k - 1)) / (rss1 / (n - k))
+    return bool(F > 0 and float(f_dist.sf(F, k - 1, n - k)) < alpha)
+
+
 def fit_mui(
     I: ArrayLike,  # noqa: E741
     mu: ArrayLike,
     *,
     mask: ArrayLike | None = None,
     p0: tuple[float, float, float] | None = None,
+    fix_I0: float | None = None,
+    fix_mu_2: float | None = None,
+    mu_s_only: bool = False,
     **exclude: Any,
 ) -> MuIFit:
-    """Fit ``mu(I) = mu_s + (mu_2 - mu_s) / (I0 / I + 1)`` (bounded: ``I0 > 0``).
+    """Fit ``mu(I) = mu_s + (mu_2 - mu_s) / (I0 / I + 1)``, bounded as the law requires, with identifiability.
+
+    Bounds: ``0 <= mu_s <= mu_2`` and ``I0`` within a factor 1000 of the data's ``I`` range (beyond it the data
+    cannot tell ``I0`` apart from infinity or zero). A parameter the data do not determine is listed in
+    :attr:`MuIFit.unconstrained` (at a bound, standard error above its value, or a degenerate Jacobian), its
+    value is whatever the optimiser stopped at and must not be quoted.
 
     Parameters
     ----------
@@ -781,6 +965,10 @@ def fit_mui(
         Extra boolean selection.
     p0:
         Starting ``(mu_s, mu_2, I0)``; default several starts from the data.
+    fix_I0, fix_mu_2:
+        Hold ``I0`` or ``mu_2`` at these values (e.g. from the literature, Jop et al. 2006: ``I0 = 0.279``).
+    mu_s_only:
+        Fit a constant ``mu = mu_s`` (its mean): what a steady chute determines, ``mu = tan(theta)``.
     exclude:
         Keywords of :func:`point_mask` (``phi=..., phi_min=...``, ``rho=..., rho_min=...``,
         ``wall_distance=..., min_wall_distance=...``).
@@ -789,23 +977,72 @@ def fit_mui(
     ii, mm = _mask_points(ii, mm, mask, exclude)
     keep = ii > 0
     ii, mm = ii[keep], mm[keep]
-    _need(ii.size, 3, "mu(I)")
-    if np.ptp(ii) == 0:
+    if mu_s_only and (fix_I0 is not None or fix_mu_2 is not None):
+        raise ParameterError("mu_s_only fits mu_s alone: it takes no fixed I0 or mu_2")
+    for name, val in (("I0", fix_I0), ("mu_2", fix_mu_2)):
+        if val is not None and not (math.isfinite(val) and val > 0):
+            raise ParameterError(f"fixed {name} must be positive, got {val:g}")
+    fixed = [n for n, v in (("mu_2", fix_mu_2), ("I0", fix_I0)) if v is not None]
+    free = ["mu_s"] if mu_s_only else [n for n in ("mu_s", "mu_2", "I0") if n not in fixed]
+    _need(ii.size, len(free), "mu(I)")
+    if not mu_s_only and np.ptp(ii) == 0:
         raise ParameterError("mu(I): all points have the same I")
-    lo, hi = float(mm.min()), float(mm.max())
-    span = max(hi - lo, 1e-3)
-    p0s: list[tuple[float, float, float]] = [] if p0 is None else [p0]
-    for i0 in np.geomspace(max(float(ii.min()), 1e-9), float(ii.max()), 4):
-        p0s.append((lo - 0.1 * span, hi + 0.5 * span, float(i0)))
-    popt, pcov = _nonlinear(
-        mu_of_i, ii, mm, p0s, ([-np.inf, -np.inf, 1e-15], [np.inf, np.inf, np.inf]), "mu(I)"
-    )
-    r2, rms = _stats(mm, mu_of_i(ii, *popt))
+    i0_bounds = (float(ii.min()) / _I0_SPAN, float(ii.max()) * _I0_SPAN)
+    bounds = {"mu_s": (0.0, math.inf if fix_mu_2 is None else float(fix_mu_2)), "mu_2": (0.0, math.inf),
+              "I0": i0_bounds}
+    if mu_s_only:
+        v = {"mu_s": float(np.mean(mm)), "mu_2": float("nan"), "I0": float("nan")}
+        model = np.full(ii.size, v["mu_s"])
+        se = {"mu_s": float(np.std(mm, ddof=1) / math.sqrt(ii.size)) if ii.size > 1 else float("nan"),
+              "mu_2": float("nan"), "I0": float("nan")}
+        loose: list[str] = []
+        bounds = {"mu_s": (0.0, math.inf)}
+    else:
+        values = {"mu_s": 0.0, "mu_2": float(fix_mu_2 or 0.0), "I0": float(fix_I0 or 1.0)}
+        if fix_mu_2 is not None and "mu_s" in free:  # mu_s <= mu_2 fixed: mu_2 is then an upper bound of mu_s
+            v = _mui_fixed_mu2(ii, mm, values, free, i0_bounds, p0)
+        else:
+            v = _mui_solve(ii, mm, free, values, i0_bounds, p0)
+        model = mu_of_i(ii, v["mu_s"], v["mu_2"], v["I0"])
+        se, loose = _mui_identifiability(ii, mm, v, free, i0_bounds)
+    r2, rms = _stats(mm, model)
     return MuIFit(
-        mu_s=float(popt[0]), mu_s_se=_se(pcov, 0), mu_2=float(popt[1]), mu_2_se=_se(pcov, 1),
-        I0=float(popt[2]), I0_se=_se(pcov, 2), r2=r2, rms=rms, n=int(ii.size),
-        I_range=(float(ii.min()), float(ii.max())),
+        mu_s=v["mu_s"], mu_s_se=se["mu_s"], mu_2=v["mu_2"], mu_2_se=se["mu_2"], I0=v["I0"], I0_se=se["I0"],
+        r2=r2, rms=rms, n=int(ii.size), I_range=(float(ii.min()), float(ii.max())), unconstrained=tuple(loose),
+        fixed=tuple(fixed) + (("mu_2", "I0") if mu_s_only else ()), bounds=bounds,
     )
+
+
+def _mui_fixed_mu2(ii: FloatArray, mm: FloatArray, values: dict[str, float], free: list[str],
+                   i0_bounds: tuple[float, float], p0: tuple[float, float, float] | None) -> dict[str, float]:
+    """The fit with ``mu_2`` fixed: ``mu_s`` in ``[0, mu_2]`` (and ``I0`` in its range when free)."""
+    from scipy.optimize import least_squares
+
+    m2 = values["mu_2"]
+    lo_i0, hi_i0 = math.log(i0_bounds[0]), math.log(i0_bounds[1])
+    with_i0 = "I0" in free
+
+    def resid(q: FloatArray) -> FloatArray:
+        i0 = math.exp(float(q[1])) if with_i0 else values["I0"]
+        return np.asarray(mu_of_i(ii, float(q[0]), m2, i0) - mm, dtype=np.float64)
+
+    lb = [0.0] + [lo_i0] * with_i0
+    ub = [m2] + [hi_i0] * with_i0
+    best: tuple[float, FloatArray] | None = None
+    ms0 = min(max(float(np.min(mm)), 1e-9), m2 * (1 - 1e-9))
+    i0s = [p0[2]] if p0 is not None else []
+    i0s += list(np.geomspace(float(ii.min()), float(ii.max()), 3))
+    for i0 in i0s if with_i0 else [values["I0"]]:
+        q0 = [ms0] + ([min(max(math.log(i0), lo_i0 + 1e-9), hi_i0 - 1e-9)] if with_i0 else [])
+        sol = least_squares(resid, np.asarray(q0, float), bounds=(lb, ub), method="trf", x_scale="jac",
+                            xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=20000)
+        cost = float(np.sum(sol.fun**2))
+        if np.isfinite(cost) and (best is None or cost < best[0]):
+            best = (cost, sol.x)
+    if best is None:
+        raise DemcgError("mu(I) fit did not converge")
+    return {"mu_s": float(best[1][0]), "mu_2": m2,
+            "I0": math.exp(float(best[1][1])) if with_i0 else values["I0"]}
 
 
 @dataclass(frozen=True)
@@ -820,6 +1057,7 @@ class PhiIFit:
     n: int
     I_range: tuple[float, float]
     func: Callable[..., FloatArray] = field(repr=False, compare=False)
+    unconstrained: tuple[str, ...] = ()
 
     def predict(self, I: ArrayLike) -> FloatArray:  # noqa: E741
         """phi at inertial numbers ``I``."""
@@ -832,7 +1070,9 @@ class PhiIFit:
             d[k] = v
             d[f"{k}_se"] = self.se[k]
         d.update(r2=self.r2, rms=self.rms, n=self.n, I_range=self.I_range)
-        return _clean(d)
+        out = _clean(d)
+        out["unconstrained"] = list(self.unconstrained)
+        return out
 
 
 def _phi_linear(I: FloatArray, phi_max: float, phi_min: float) -> FloatArray:  # noqa: E741
@@ -869,7 +1109,7 @@ def fit_phi_i(
     rng = (float(ii.min()), float(ii.max())) if ii.size else (float("nan"), float("nan"))
     if form == "linear":
         _need(ii.size, 2, "phi(I)")
-        c, cov = _linear_lsq([np.ones_like(ii), ii], pp)
+        c, cov, loose = _phi_linear_bounded(ii, pp)
         # phi = c0 + c1 I: phi_max = c0, phi_min = c0 + c1
         J = np.array([[1.0, 0.0], [1.0, 1.0]])
         cv = J @ cov @ J.T
@@ -877,6 +1117,7 @@ def fit_phi_i(
         se = {"phi_max": _se(cv, 0), "phi_min": _se(cv, 1)}
         func: Callable[..., FloatArray] = _phi_linear
         name = "linear"
+        loose += [k for k in ("phi_max", "phi_min") if k not in loose and not se[k] <= abs(params[k])]
     elif callable(form):
         if param_names is None or p0 is None or len(param_names) != len(p0):
             raise ParameterError("a callable phi(I) form needs param_names and p0 of the same length")
@@ -887,7 +1128,31 @@ def fit_phi_i(
         se = {n: _se(pcov, j) for j, n in enumerate(param_names)}
         func = form
         name = getattr(form, "__name__", "custom")
+        loose = [k for k in param_names if not se[k] <= abs(params[k])]
     else:
         raise ParameterError(f"unknown phi(I) form {form!r} (use 'linear' or a callable)")
     r2, rms = _stats(pp, np.asarray(func(ii, *params.values()), float))
-    return PhiIFit(form=name, params=params, se=se, r2=r2, rms=rms, n=int(ii.size), I_range=rng, func=func)
+    return PhiIFit(form=name, params=params, se=se, r2=r2, rms=rms, n=int(ii.size), I_range=rng, func=func,
+                   unconstrained=tuple(loose))
+
+
+def _phi_linear_bounded(ii: FloatArray, pp: FloatArray) -> tuple[FloatArray, FloatArray, list[str]]:
+    """``phi = c0 + c1 I`` with ``0 <= c0 <= 1`` and ``c1 <= 0`` (``phi_min <= phi_max``: a flow dilates with I):
+    coefficients, their residual-scaled covariance and the parameters held at a bound."""
+    from scipy.optimize import lsq_linear
+
+    X = np.column_stack([np.ones_like(ii), ii])
+    sol = lsq_linear(X, pp, bounds=([0.0, -np.inf], [1.0, 0.0]), method="bvls")
+    c = np.asarray(sol.x, dtype=np.float64)
+    dof = pp.size - 2
+    s2 = float(np.sum((pp - X @ c) ** 2)) / dof if dof > 0 else float("nan")
+    try:
+        cov = np.linalg.inv(X.T @ X) * s2
+    except np.linalg.LinAlgError:
+        cov = np.full((2, 2), np.nan)
+    loose: list[str] = []
+    if c[1] >= -1e-12:  # no dilation resolved: phi_max = phi_min, phi_min is not determined
+        loose.append("phi_min")
+    if c[0] <= 1e-12 or c[0] >= 1 - 1e-12:
+        loose.append("phi_max")
+    return c, np.asarray(cov, dtype=np.float64), loose

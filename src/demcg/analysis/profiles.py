@@ -45,6 +45,7 @@ __all__ = [
     "surface_height",
     "depth_below",
     "height_above",
+    "flow_base",
 ]
 
 _TIME_NAMES = ("t", "time")
@@ -342,3 +343,24 @@ def depth_below(y: ArrayLike, surface: float) -> FloatArray:
 def height_above(y: ArrayLike, base: float) -> FloatArray:
     """Height above a base at ``base`` (m): ``y - base``."""
     return np.asarray(y, dtype=np.float64) - float(base)
+
+
+def flow_base(y: ArrayLike, u: ArrayLike, bottom: float, surface: float) -> float:
+    """The base of the flowing layer on a base that the run does not mark: the height of the largest shear rate
+    ``|du/dy|`` in the lower half of the bed (``bottom`` to ``surface``, m).
+
+    Below it the velocity profile is convex: a creeping layer over the base's static grains (and the kernel's
+    smoothing across the base); above it a chute's profile is concave, Bagnold's ``du/dy ~ (h - y)^0.5`` has its
+    largest shear at its base. On a flat or slipping base the largest shear is at the bottom itself.
+    """
+    yy = np.asarray(y, dtype=np.float64)
+    uu = np.asarray(u, dtype=np.float64)
+    ok = np.isfinite(yy) & np.isfinite(uu)
+    yy, uu = yy[ok], uu[ok]
+    order = np.argsort(yy)
+    yy, uu = yy[order], uu[order]
+    inside = (yy >= bottom) & (yy <= bottom + 0.5 * (surface - bottom))
+    if np.count_nonzero(inside) < 3:
+        return float(bottom)
+    shear = np.abs(np.gradient(uu, yy))[inside]
+    return float(yy[inside][int(np.argmax(shear))])

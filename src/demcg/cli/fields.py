@@ -19,6 +19,7 @@ import typer
 from ..errors import ParameterError
 from ..writers.atomic import check_folder, check_target, ensure_folder
 from .options import (
+    axis_option,
     bins_option,
     contacts_option,
     cutoff_option,
@@ -26,6 +27,7 @@ from .options import (
     mode_option,
     output_option,
     quiet_option,
+    range_option,
     reader_options,
     reconcile_option,
     sign_option,
@@ -526,9 +528,10 @@ def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: b
 def profile_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
     output: Path = output_option(..., "Output CSV file."),
-    axis: str = typer.Option("y", "--axis", help="Profile axis: x, y or z (the others are averaged)."),
-    bins: int = bins_option(50, "Number of bins along the axis."),
-    range_: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI along the axis, in m."),
+    axis: str | None = axis_option(),
+    bins: int | None = bins_option(None, "Number of bins along the axis (default: a spacing of at most half the "
+                                   "kernel width, at least 50)."),
+    range_: tuple[float, float] | None = range_option(),
     kernel: str = kernel_option(),
     width: str | None = width_option(),
     cutoff: float = cutoff_option(),
@@ -562,8 +565,8 @@ def profile_command(
 
     check_sign(sign)
     names = check_names(select)
-    ax = parse_axis(axis)
-    if bins <= 0:
+    ax_given = None if axis is None else parse_axis(axis)
+    if bins is not None and bins <= 0:
         raise ParameterError(f"--bins must be a positive number of bins, got {bins}")
     _check_smoothing(time_smooth, smooth_every, [])
     if range_ is not None and not (np.isfinite(range_[0]) and np.isfinite(range_[1]) and range_[1] > range_[0]):
@@ -578,12 +581,14 @@ def profile_command(
 
     ropts = reader_options(case, reconcile)
     first, series = _peek(readers.read_series(case, times, **ropts), case)
-    kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
-    if first.dim == 2 and first.empty_axis == ax:
-        raise ParameterError(f"--axis {AXES[ax]} is the empty axis of this 2-D case")
+    w = parse_width(width, first)
+    kern = make_kernel(kernel, w, cutoff, mode)
+    if ax_given is not None and first.dim == 2 and first.empty_axis == ax_given:
+        raise ParameterError(f"--axis {AXES[ax_given]} is the empty axis of this 2-D case")
+    layout = _layout(first, ax_given, range_, bins, w, kern, quiet)
+    ax, bins = layout.axis, layout.bins
     lo, hi = first.lower.copy(), first.upper.copy()
-    if range_ is not None:
-        lo[ax], hi[ax] = range_
+    lo[ax], hi[ax] = layout.lo, layout.hi
     counts = [1, 1, 1]
     counts[ax] = bins
     others = tuple(a for k, a in enumerate(AXES) if k != ax)
@@ -597,14 +602,17 @@ def profile_command(
             outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
                                _smoothing_times(case, times, smooth_every), quiet)
         drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
+        outs[0].metadata.update(layout.metadata(first, kern.support))
         path = write_series(outs, output)
         _echo(f"wrote {path} ({bins} bins, {len(outs)} smoothed times, Gaussian width {time_smooth:g} s)", quiet)
         if plot is not None:
+            from ..fields.vocab import unit_label
             from ..plots import plot_space_time
 
             png = plot_space_time(plot, [f.times[0] for f in outs], outs[0].mesh.centers()[:, ax],
                                   np.array([d[0] for d in drawn]), axis=AXES[ax], name=plot_field,
-                                  units=drawn[0][2], title=f"Gaussian in time, width {time_smooth:g} s")
+                                  units=drawn[0][2], title=f"Gaussian in time, width {time_smooth:g} s",
+                                  length_unit=outs[0].length_unit, time_unit=unit_label((0, 0, 1), outs[0].unit_system))
             _echo(f"wrote {png}", quiet)
         return
     with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
@@ -618,6 +626,7 @@ def profile_command(
             else:
                 f = coarse_grain(itertools.chain([first, second], series), target, kern, progress=not quiet, **kw)
     values, se, unit = _plot_column(f, plot_field) if plot is not None else (None, None, "")
+    f.metadata.update(layout.metadata(first, kern.support))
     path = f.to_csv(output)
     _echo(f"wrote {path} ({bins} bins, {f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
     if plot is not None and values is not None:
@@ -625,12 +634,49 @@ def profile_command(
 
         title = f"{f.n_snapshots} snapshots averaged" if f.n_snapshots > 1 else f"t = {f.times[0]:g} s"
         png = plot_profile(plot, f.mesh.centers()[:, ax], values, se=se, axis=AXES[ax], name=plot_field, units=unit,
-                           title=title)
+                           title=title, length_unit=f.length_unit, cut=_cut_zones(f, ax, kern.support))
         _echo(f"wrote {png}", quiet)
 
 
 #: fields defined as ratios to the density or number (written as 0 where there is none): left blank in --plot
 _RATIO_FIELDS = frozenset({"u", "T", "d", "coordination", "fabric"})
+
+
+def _layout(first: Snapshot, axis: int | None, range_: tuple[float, float] | None, bins: int | None,
+            width: float | None, kern: Any, quiet: bool) -> Any:
+    """The profile's axis, range and bins (defaults from the data, :func:`demcg.analysis.geometry.profile_layout`),
+    told to the user when they are defaults; its notes as warnings."""
+    from ..analysis.geometry import AXES as _AX
+    from ..analysis.geometry import profile_layout
+
+    layout = profile_layout(first, axis, range_, bins, width, float(kern.support))
+    for note in layout.notes:
+        warnings.warn(note, stacklevel=2)
+    told = []
+    if layout.axis_source != "given":
+        told.append(f"axis {_AX[layout.axis]} (against gravity, up = {'+' if layout.up > 0 else '-'}{_AX[layout.axis]})")
+    if layout.range_source != "given":
+        told.append(f"range {layout.lo:.4g} .. {layout.hi:.4g} (the particles)")
+    if layout.bins_source != "given":
+        told.append(f"{layout.bins} bins (spacing {layout.spacing:.3g})")
+    if told:
+        _echo("profile: " + ", ".join(told), quiet)
+    return layout
+
+
+def _cut_zones(f: Any, ax: int, support: float) -> list[tuple[float, float]]:
+    """The profile's stretches within the kernel's reach of where the mass ends (base, floor, free surface):
+    there the kernel is cut and the fields are diluted. Empty for cell binning (no reach)."""
+    from ..analysis.profiles import bed_limits
+
+    if not support > 0 or "rho" not in f:
+        return []
+    y = f.mesh.centers()[:, ax]
+    try:
+        lo, hi = bed_limits(y, f["rho"].reshape(-1))
+    except Exception:  # no bed in the profile: nothing to shade
+        return []
+    return [(lo - support, lo + support), (hi - support, hi + support)]
 
 
 def check_plot_column(column: str, names: tuple[str, ...]) -> None:

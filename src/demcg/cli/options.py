@@ -118,3 +118,19 @@ def reader_options(path: Path, reconcile: str | None) -> dict[str, Any]:
 def reconcile_option() -> Any:
     """``--reconcile auto|on|off`` (OpenFOAM cases; refused for the other formats by :func:`reader_options`)."""
     return typer.Option(None, "--reconcile", help=RECONCILE_HELP)
+
+
+AXIS_HELP = ("Profile axis x, y or z (the others are averaged); default: the axis most anti-parallel to the run's "
+             "gravity.")
+RANGE_HELP = ("LO HI along the axis, in the run's length unit; default: the particles' extent (base included) "
+              "plus the kernel's reach above the surface.")
+
+
+def axis_option() -> Any:
+    """``--axis x|y|z``; ``None`` (the default) means: from the run's gravity."""
+    return typer.Option(None, "--axis", help=AXIS_HELP)
+
+
+def range_option() -> Any:
+    """``--range LO HI``; ``None`` (the default) means: from the particles."""
+    return typer.Option(None, "--range", help=RANGE_HELP)

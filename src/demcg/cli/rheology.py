@@ -16,6 +16,7 @@ import typer
 
 from ..errors import ParameterError
 from .options import (
+    axis_option,
     bins_option,
     contacts_option,
     cutoff_option,
@@ -24,6 +25,7 @@ from .options import (
     mode_option,
     output_option,
     quiet_option,
+    range_option,
     reader_options,
     reconcile_option,
     sign_option,
@@ -43,15 +45,16 @@ def _echo(msg: str, quiet: bool) -> None:
 def rheology_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
     output: Path = output_option(..., "Output profile CSV."),
-    axis: str = typer.Option("y", "--axis", help="Profile axis (the other two are averaged)."),
+    axis: str | None = axis_option(),
     bins: int | None = bins_option(None, "Bins along the axis (default: spacing w/4)."),
-    range_: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI along the axis [m]."),
+    range_: tuple[float, float] | None = range_option(),
     kernel: str = kernel_option(),
     width: str = width_option("1d"),
     cutoff: float = cutoff_option(5.0),
     mode: str | None = mode_option(),
     times: str = times_option("all"),
-    shear: str = typer.Option("xy", "--shear", help="Shear component for mu_<ab> = |sigma_ab|/p (chute: xy)."),
+    shear: str | None = typer.Option(None, "--shear", help="Shear component for mu_<ab> = |sigma_ab|/p (default: "
+                                     "the flow axis (mean velocity) with the profile axis, e.g. xz)."),
     mu_from: str = typer.Option("tau", "--mu", help="What the mu column holds: tau (tau/p) or the --shear "
                                 "component (|sigma_ab|/p)."),
     d: float | None = typer.Option(None, "--d", help="Particle diameter for I [m] (default: local d_mean)."),
@@ -68,26 +71,33 @@ def rheology_command(
     from .. import readers
     from ..analysis.rheology import coarse_grain_rheology, write_rheology_csv
     from ..meshes.uniform import UniformGrid
-    from .fields import _peek, make_kernel, parse_axis, parse_width
+    from .fields import _layout, _peek, make_kernel, parse_axis, parse_width
 
-    ax = parse_axis(axis)
-    if mu_from not in ("tau", shear):
+    ax_given = None if axis is None else parse_axis(axis)
+    if shear is not None and mu_from not in ("tau", shear):
         raise ParameterError(f"--mu must be tau or the --shear component ({shear}), got {mu_from!r}")
     if bins is not None and bins <= 0:
         raise ParameterError(f"--bins must be positive, got {bins}")
+    if range_ is not None and not (math.isfinite(range_[0]) and math.isfinite(range_[1]) and range_[1] > range_[0]):
+        raise ParameterError("--range must be LO HI with LO < HI")
     first, series = _peek(readers.read_series(case, times, **reader_options(case, reconcile)), case)
     w = parse_width(width, first)
     kern = make_kernel(kernel, w, cutoff, mode)
+    layout = _layout(first, ax_given, range_, bins, w, kern, quiet)
+    ax = layout.axis
     lo, hi = first.lower.copy(), first.upper.copy()
-    if range_ is not None:
-        if not (math.isfinite(range_[0]) and math.isfinite(range_[1]) and range_[1] > range_[0]):
-            raise ParameterError("--range must be LO HI with LO < HI")
-        lo[ax], hi[ax] = range_
+    lo[ax], hi[ax] = layout.lo, layout.hi
     n = bins if bins is not None else max(8, int(math.ceil((hi[ax] - lo[ax]) / (0.25 * float(w or 1.0)))))
+    if shear is None:
+        shear = str(layout.metadata(first, kern.support)["shear"])
+        if mu_from not in ("tau", shear):
+            raise ParameterError(f"--mu must be tau or the shear component ({shear}, from the run's flow), got "
+                                 f"{mu_from!r}")
     shape = [1, 1, 1]
     shape[ax] = n
     grid = UniformGrid(lo, hi, shape, average=tuple(a for k, a in enumerate(AXES) if k != ax))
     f = coarse_grain_rheology(series, grid, kern, contacts=contacts, progress=not quiet, d=d, rho_p=rho_p)
+    f.metadata.update(layout.metadata(first, kern.support))
     path = write_rheology_csv(f, output, shear=shear, mu_from=mu_from, d=d, rho_p=rho_p)
     _echo(f"wrote {path} ({n} bins, {f.n_snapshots} snapshots, gradient: {f.method})", quiet)
 
