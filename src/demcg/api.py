@@ -7,6 +7,7 @@ of a series), a smoothing in time (:func:`time_smooth`).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -131,8 +132,12 @@ def coarse_grain(
         pass
     a, info = avg.average, avg.info
     assert a is not None and info is not None  # run() refuses an empty series
+    steady = avg.drift.check()
+    drift_note = steady.message()
+    if drift_note is not None:
+        warnings.warn(drift_note, stacklevel=2)
     return Fields(a.mean_sums(), mesh, times=a.times, dim=a.dim, empty_axis=a.empty_axis, n_snapshots=a.n,
-                  se=a.standard_errors(), metadata=dict(info.metadata), **common)
+                  se=a.standard_errors(), metadata={**info.metadata, **steady.metadata()}, **common)
 
 
 def coarse_grain_each(

@@ -897,10 +897,14 @@ def _mui_identifiability(ii: FloatArray, mm: FloatArray, v: dict[str, float], fr
     sv = np.linalg.svd(Js, compute_uv=False)
     degenerate = sv.size == 0 or sv[-1] < 1e-8 * sv[0]
     loose: list[str] = []
+    corr = np.eye(len(free))
     if not degenerate:
         cov = np.linalg.inv(Js.T @ Js) / np.outer(scale, scale) * s2
         for k, name in enumerate(free):
             se[name] = _se(cov, k)
+        d = np.sqrt(np.abs(np.diag(cov)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            corr = cov / np.outer(d, d)
     else:  # the directions with (near) zero singular values: the parameters they move
         _, svals, vt = np.linalg.svd(Js, full_matrices=False)
         null = vt[svals < 1e-8 * svals[0]]
@@ -914,13 +918,22 @@ def _mui_identifiability(ii: FloatArray, mm: FloatArray, v: dict[str, float], fr
         big = not math.isfinite(se[name]) or se[name] > abs(v[name])
         if at_bound[name] or big:
             loose.append(name)
+    for a in list(loose):  # a parameter the data leave free drags those it trades off with (|correlation| > 0.95)
+        if a in free:
+            ka = free.index(a)
+            loose += [b for kb, b in enumerate(free) if b != a and abs(float(corr[ka, kb])) > 0.95]
+    if "I0" in free and at_bound["I0"]:  # I0 at an edge of the data: its partner is not determined either
+        high = v["I0"] > math.sqrt(i0_bounds[0] * i0_bounds[1])
+        partner = "mu_2" if high else "mu_s"  # I << I0: only (mu_2 - mu_s)/I0; I >> I0: only mu_2
+        if partner in free:
+            loose.append(partner)
     if len(free) > 1 and ({"mu_2", "I0"} & set(free)) and not _resolves_i_dependence(mm, res, len(free)):
         loose += [n for n in ("mu_2", "I0") if n in free]  # the data are as well described by a constant mu
     if "mu_2" in loose and "I0" in free and "I0" not in loose:  # I0 is meaningless without a plateau mu_2
         loose.append("I0")
     if at_bound["mu_2"] and "I0" in free and "I0" not in loose:
         loose.append("I0")
-    return se, [n for n in ("mu_s", "mu_2", "I0") if n in loose]
+    return se, [n for n in ("mu_s", "mu_2", "I0") if n in set(loose)]
 
 
 def _resolves_i_dependence(mm: FloatArray, res: FloatArray, k: int, alpha: float = 0.05) -> bool:
@@ -955,7 +968,9 @@ def fit_mui(
     Bounds: ``0 <= mu_s <= mu_2`` and ``I0`` within a factor 1000 of the data's ``I`` range (beyond it the data
     cannot tell ``I0`` apart from infinity or zero). A parameter the data do not determine is listed in
     :attr:`MuIFit.unconstrained` (at a bound, standard error above its value, or a degenerate Jacobian), its
-    value is whatever the optimiser stopped at and must not be quoted.
+    value is whatever the optimiser stopped at and must not be quoted. When the law describes the data no better
+    than a constant (F-test, 1 %: a steady chute at one angle), ``mu_s`` is the mean mu (with its standard
+    error), ``mu_2`` and ``I0`` are NaN and listed as unconstrained.
 
     Parameters
     ----------
@@ -1005,6 +1020,15 @@ def fit_mui(
             v = _mui_solve(ii, mm, free, values, i0_bounds, p0)
         model = mu_of_i(ii, v["mu_s"], v["mu_2"], v["I0"])
         se, loose = _mui_identifiability(ii, mm, v, free, i0_bounds)
+        if fix_mu_2 is None and fix_I0 is None and {"mu_2", "I0"} <= set(loose) \
+                and not _resolves_i_dependence(mm, model - mm, 3):
+            # no I-dependence beyond the noise (a steady chute: mu = tan(theta) at every depth): the data fix the
+            # level of mu, which is mu_s over this I range; mu_2 and I0 are not determined (NaN)
+            v = {"mu_s": float(np.mean(mm)), "mu_2": float("nan"), "I0": float("nan")}
+            model = np.full(ii.size, v["mu_s"])
+            se = {"mu_s": float(np.std(mm, ddof=1) / math.sqrt(ii.size)), "mu_2": float("nan"),
+                  "I0": float("nan")}
+            loose = ["mu_2", "I0"]
     r2, rms = _stats(mm, model)
     return MuIFit(
         mu_s=v["mu_s"], mu_s_se=se["mu_s"], mu_2=v["mu_2"], mu_2_se=se["mu_2"], I0=v["I0"], I0_se=se["I0"],

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 
 __all__ = ["AXES", "ProfileLayout", "profile_layout", "mean_velocity", "depth_axis", "flow_axis", "shear_component", "particle_extent", "fixed_top", "boundary_particles",
-           "default_bins", "MIN_BINS"]
+           "default_bins", "MIN_BINS", "wall_zone"]
 
 AXES = ("x", "y", "z")
 #: the fewest bins a default profile gets
@@ -132,6 +132,24 @@ def fixed_top(snapshot: Snapshot, axis: int, up: int = 1) -> float | None:
     return float(up * np.max(h[below] + 0.5 * p.diameter[below]))
 
 
+#: the fraction of the kernel's weight allowed outside a boundary before a field counts as diluted
+DILUTION = 0.01
+
+
+def wall_zone(kernel: Any) -> float:
+    """How far from a boundary (base, floor, wall, free surface) the kernel still reaches across it, diluting the
+    fields: the distance where the kernel's 1-D marginal keeps more than ``1 - DILUTION`` of its weight on one
+    side. A Gaussian of standard deviation w: ``2.326 w`` (``P(X > r) = 1 %``), at most its cutoff; a compact
+    kernel (Lucy, linear, top-hat): its radius; cell binning: 0 (length unit)."""
+    from scipy.special import erfcinv
+
+    support = float(getattr(kernel, "support", 0.0) or 0.0)
+    width = getattr(kernel, "width", None)
+    if type(kernel).__name__ == "Gaussian" and width is not None:
+        return min(float(width) * math.sqrt(2.0) * float(erfcinv(2.0 * DILUTION)), support)
+    return support
+
+
 def default_bins(length: float, width: float | None, minimum: int = MIN_BINS) -> int:
     """Bins over ``length`` for a spacing of at most half the kernel ``width`` (at least ``minimum``)."""
     if width is None or not width > 0 or not length > 0:
@@ -176,11 +194,12 @@ class ProfileLayout:
         """Bin spacing (length unit)."""
         return (self.hi - self.lo) / self.bins
 
-    def metadata(self, snapshot: Snapshot, support: float) -> dict[str, Any]:
-        """The ``# key: value`` lines a profile CSV carries so that the fits find the geometry again."""
+    def metadata(self, snapshot: Snapshot, kernel: Any) -> dict[str, Any]:
+        """The ``# key: value`` lines a profile CSV carries so that the fits find the geometry again
+        (``kernel_reach``: :func:`wall_zone` of ``kernel``)."""
         g = snapshot.gravity
         meta: dict[str, Any] = {"axis_source": self.axis_source, "up": self.up, "flow_axis": AXES[self.flow],
-                                "shear": shear_component(self.flow, self.axis), "kernel_reach": support}
+                                "shear": shear_component(self.flow, self.axis), "kernel_reach": wall_zone(kernel)}
         if g is not None:
             meta["gravity"] = [float(v) for v in np.asarray(g, float).ravel()]
         if self.base is not None:
@@ -225,9 +244,8 @@ def profile_layout(snapshot: Snapshot, axis: int | None, range_: tuple[float, fl
             up = dup
     if range_ is None:
         lo, hi = particle_extent(snapshot, ax)
-        hi += max(support, 0.05 * (hi - lo))
-        if up < 0:
-            lo -= max(support, 0.05 * (hi - lo))
+        pad = max(support, 0.05 * (hi - lo))  # above the free surface: "up" is +axis or -axis
+        lo, hi = (lo, hi + pad) if up > 0 else (lo - pad, hi)
         range_source = "particles"
     else:
         (lo, hi), range_source = (float(range_[0]), float(range_[1])), "given"

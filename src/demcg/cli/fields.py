@@ -602,7 +602,7 @@ def profile_command(
             outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
                                _smoothing_times(case, times, smooth_every), quiet)
         drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
-        outs[0].metadata.update(layout.metadata(first, kern.support))
+        outs[0].metadata.update(layout.metadata(first, kern))
         path = write_series(outs, output)
         _echo(f"wrote {path} ({bins} bins, {len(outs)} smoothed times, Gaussian width {time_smooth:g} s)", quiet)
         if plot is not None:
@@ -626,15 +626,16 @@ def profile_command(
             else:
                 f = coarse_grain(itertools.chain([first, second], series), target, kern, progress=not quiet, **kw)
     values, se, unit = _plot_column(f, plot_field) if plot is not None else (None, None, "")
-    f.metadata.update(layout.metadata(first, kern.support))
+    f.metadata.update(layout.metadata(first, kern))
     path = f.to_csv(output)
     _echo(f"wrote {path} ({bins} bins, {f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
     if plot is not None and values is not None:
+        from ..analysis.geometry import wall_zone
         from ..plots import plot_profile
 
         title = f"{f.n_snapshots} snapshots averaged" if f.n_snapshots > 1 else f"t = {f.times[0]:g} s"
         png = plot_profile(plot, f.mesh.centers()[:, ax], values, se=se, axis=AXES[ax], name=plot_field, units=unit,
-                           title=title, length_unit=f.length_unit, cut=_cut_zones(f, ax, kern.support))
+                           title=title, length_unit=f.length_unit, cut=_cut_zones(f, ax, wall_zone(kern)))
         _echo(f"wrote {png}", quiet)
 
 

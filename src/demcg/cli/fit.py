@@ -464,4 +464,8 @@ def _mui_run(table: Path, d: float | None, rho_p: float | None, column: str | No
         rng = [lo + mg, hi - mg]
     keep = point_mask(y.size, phi=pts.get("phi"), phi_min=phi_min, wall_distance=wall_distance,
                       min_wall_distance=mg if mg > 0 else None)
+    if np.count_nonzero(keep & np.isfinite(pts["I"]) & np.isfinite(pts["mu"]) & (pts["I"] > 0)) == 0:
+        raise InputError(table, f"no (I, mu) point left after leaving out {mg:g} at the bed's bottom and surface "
+                         "(the kernel's reach; a shallower kernel or --margin 0)" if mg > 0 else
+                         "no finite (I, mu) point with I > 0")
     return {**pts, "keep": keep, "path": table, "margin": mg, "range": rng}

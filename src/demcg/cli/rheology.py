@@ -89,7 +89,7 @@ def rheology_command(
     lo[ax], hi[ax] = layout.lo, layout.hi
     n = bins if bins is not None else max(8, int(math.ceil((hi[ax] - lo[ax]) / (0.25 * float(w or 1.0)))))
     if shear is None:
-        shear = str(layout.metadata(first, kern.support)["shear"])
+        shear = str(layout.metadata(first, kern)["shear"])
         if mu_from not in ("tau", shear):
             raise ParameterError(f"--mu must be tau or the shear component ({shear}, from the run's flow), got "
                                  f"{mu_from!r}")
@@ -97,7 +97,7 @@ def rheology_command(
     shape[ax] = n
     grid = UniformGrid(lo, hi, shape, average=tuple(a for k, a in enumerate(AXES) if k != ax))
     f = coarse_grain_rheology(series, grid, kern, contacts=contacts, progress=not quiet, d=d, rho_p=rho_p)
-    f.metadata.update(layout.metadata(first, kern.support))
+    f.metadata.update(layout.metadata(first, kern))
     path = write_rheology_csv(f, output, shear=shear, mu_from=mu_from, d=d, rho_p=rho_p)
     _echo(f"wrote {path} ({n} bins, {f.n_snapshots} snapshots, gradient: {f.method})", quiet)
 

@@ -12,6 +12,7 @@ from ..meshes.uniform import UniformGrid
 from ..snapshot import Snapshot
 from .averaging import SmoothedSums, TimeAverager, TimeSmoother
 from .loop import Consumer, Job, SeriesInfo
+from .stationarity import Drift
 
 __all__ = ["EachSnapshot", "TimeAverage", "TimeSmoothing"]
 
@@ -54,6 +55,8 @@ class TimeAverage(Consumer):
         self.info: SeriesInfo | None = None
         self._running: Any = None
         self._times: list[float | None] = []
+        #: the bulk motion per snapshot, for :meth:`Drift.check` (is the series stationary?)
+        self.drift = Drift()
 
     def prepare(self, info: SeriesInfo, job: Job) -> None:
         self.info = info
@@ -66,6 +69,7 @@ class TimeAverage(Consumer):
 
     def single(self, snap: Snapshot, job: Job) -> tuple[()]:
         assert self.average is not None
+        self.drift.add(snap)
         if self._running is not None:
             assert isinstance(job.mesh, UniformGrid)
             job.mesh.deposit(snap, job.kernel, contacts=job.contacts, out=self._running,
@@ -83,6 +87,7 @@ class TimeAverage(Consumer):
 
     def merge(self, other: Consumer) -> None:
         assert isinstance(other, TimeAverage)
+        self.drift.merge(other.drift)
         if other.average is None:
             return
         if self.average is None:
