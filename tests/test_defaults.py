@@ -326,3 +326,38 @@ def test_time_average_warns_when_not_stationary() -> None:
         warnings.simplefilter("always")
         g = coarse_grain(series(0.0), grid, Gaussian(width=0.005))
     assert not [w for w in caught if "not stationary" in str(w.message)] and g.attrs["stationary"] == 1
+
+
+# ------------------------------------------------------------------------------------ real solver runs
+XCHUTE = Path(__file__).parent / "fixtures" / "liggghts_xchute"
+
+
+def test_real_x_depth_chute_profile_axis_and_drift(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A real LIGGGHTS run (tests/fixtures/liggghts_xchute, made with its in.xchute): depth along x, flow along +y,
+    dumped while the flow accelerates. Defaults only: the profile goes along x, the time average is refused as
+    not stationary (one warning), the Bagnold fit takes u_y over the frozen base."""
+    out = tmp_path / "x.csv"
+    code, so, err = run(["profile", XCHUTE / "post", "-w", "0.5d", "-t", "all", "-o", out], capsys)
+    assert code == 0, err
+    assert "axis x (against gravity, up = +x)" in so
+    lines = [ln for ln in err.splitlines() if "not stationary" in ln]
+    assert len(lines) == 1 and "kinetic_energy" in lines[0] and "--time-smooth" in lines[0]
+    meta = out.read_text()
+    assert "# stationary: 0" in meta and "# flow_axis: y" in meta and "# base_fixed_top: 0.01388" in meta
+    code, so, err = run(["fit", "bagnold", out, "--json", "--no-plot"], capsys)
+    d = json.loads(so)
+    assert d["column"] == "u_y" and d["axis"] == "x" and d["base_source"] == "fixed particles"
+
+
+def test_real_steady_chute_has_no_drift_warning(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The shared LIGGGHTS chute (steady over its 5 dumps): no warning; axis z from its gravity."""
+    from shared_data import shared_root
+
+    root = shared_root()
+    case = None if root is None else root / "data" / "liggghts" / "chute" / "post"
+    if case is None or not case.is_dir():
+        pytest.skip("../shared (LIGGGHTS chute) not found")
+    out = tmp_path / "z.csv"
+    code, so, err = run(["profile", case, "-w", "1d", "-t", "all", "-o", out, "--fields", "rho,u"], capsys)
+    assert code == 0, err
+    assert "not stationary" not in err and "axis z" in so and "# stationary: 1" in out.read_text()

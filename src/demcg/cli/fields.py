@@ -548,8 +548,8 @@ def profile_command(
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
     plot: Path | None = typer.Option(None, "--plot", help="Also draw one column as a PNG: the profile (with its "
                                      "standard-error band), or with --time-smooth a time x position map."),
-    plot_field: str = typer.Option("u_x", "--plot-field", help="The CSV column --plot draws, e.g. u_x, rho, p, "
-                                   "sigma_yy."),
+    plot_field: str | None = typer.Option(None, "--plot-field", help="The CSV column --plot draws, e.g. u_x, rho, "
+                                          "p, sigma_yy (default: the velocity along the flow)."),
     reconcile: str | None = reconcile_option(),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
@@ -575,7 +575,8 @@ def profile_command(
         parse_width(width)
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)
     if plot is not None:
-        check_plot_column(plot_field, names)
+        if plot_field is not None:
+            check_plot_column(plot_field, names)
         check_target(plot)
     check_target(output)
 
@@ -587,6 +588,12 @@ def profile_command(
         raise ParameterError(f"--axis {AXES[ax_given]} is the empty axis of this 2-D case")
     layout = _layout(first, ax_given, range_, bins, w, kern, quiet)
     ax, bins = layout.axis, layout.bins
+    if plot_field is None:  # the velocity along the flow, else the first selected field
+        plot_field = f"u_{AXES[layout.flow]}" if "u" in names else names[0]
+        if plot is not None and names[0] != "u" and "u" not in names:
+            from ..fields.vocab import components
+
+            plot_field = names[0] + (f"_{components(names[0])[0][0]}" if components(names[0])[0][0] else "")
     lo, hi = first.lower.copy(), first.upper.copy()
     lo[ax], hi[ax] = layout.lo, layout.hi
     counts = [1, 1, 1]

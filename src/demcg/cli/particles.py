@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from ..errors import ParameterError
-from .options import bins_option, output_option, quiet_option, times_option, writes_outputs
+from .options import axis_option, bins_option, output_option, quiet_option, times_option, writes_outputs
 
 AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -19,7 +19,7 @@ def register(app: typer.Typer) -> None:
 
 def particle_profile_cmd(
     case: Path = typer.Argument(..., help="Case directory or dump file."),
-    axis: str = typer.Option("y", "--axis", help="Slab normal: x, y or z."),
+    axis: str | None = axis_option(),
     bins: int = bins_option(100, "Number of slabs."),
     lo_hi: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI of the slabs [m] (default: domain)."),
     times: str = times_option("all"),
@@ -31,12 +31,19 @@ def particle_profile_cmd(
     from ..analysis.binning import binned_particle_mean
     from ..writers.csv import write_table
 
-    if axis not in AXES:
+    if axis is not None and axis not in AXES:
         raise ParameterError(f"--axis must be x, y or z, got {axis!r}")
-    k = AXES[axis]
     sel = readers.select_times(readers.list_times(case), times, case)
+    first = readers.read(case, time=sel[0]) if axis is None or lo_hi is None else None
+    if axis is None:
+        from ..analysis.geometry import AXES as NAMES
+        from ..analysis.geometry import depth_axis
+
+        assert first is not None
+        axis = NAMES[depth_axis(first.gravity, first.empty_axis)[0]]
+    k = AXES[axis]
     if lo_hi is None:
-        first = readers.read(case, time=sel[0])
+        assert first is not None
         lo, hi = float(first.lower[k]), float(first.upper[k])
     else:
         lo, hi = lo_hi
