@@ -160,7 +160,10 @@ def test_the_same_metadata_from_every_call() -> None:
     sm = next(demcg.time_smooth(demcg.read_series(DEMO, "all"), grid, k, 0.3))
     rh = coarse_grain_rheology(demcg.read_series(DEMO, "all"), grid, k)
     one = demcg.coarse_grain(first, grid, k)
-    assert avg.metadata == rh.metadata == one.metadata == want
+    # a time average also records whether its series is stationary (the same verdict from both averages)
+    assert avg.metadata == rh.metadata and avg.metadata["stationary"] == 1
+    assert {k: v for k, v in avg.metadata.items() if k != "stationary" and not k.startswith("drift_")} == want
+    assert one.metadata == want
     assert {key: sm.metadata[key] for key in want} == want and sm.metadata["smoothing_width"] == 0.3
 
 

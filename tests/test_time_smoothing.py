@@ -200,10 +200,11 @@ def test_cli_profile_writes_one_block_of_rows_per_smoothed_time(tmp_path: Path) 
     import pandas as pd
 
     out = tmp_path / "smooth.csv"
+    first = demcg.read(DEMO, time="latest")
     assert main(["profile", str(DEMO), "--axis", "y", "--bins", "12", "-w", "1d", "-t", "all", "--time-smooth", "0.3",
+                 "--range", str(first.lower[1]), str(first.upper[1]),
                  "--smooth-every", "0.5", "-o", str(out), "-q"]) == 0
     table = pd.read_csv(out, comment="#")
-    first = demcg.read(DEMO, time="latest")
     grid = demcg.UniformGrid(first.lower, first.upper, (1, 12, 1), average=("x", "z"))
     kern = demcg.Gaussian(float(first.particles.diameter.mean()))
     api = list(demcg.time_smooth(demcg.read_series(DEMO, "all"), grid, kern, 0.3, every=0.5))

@@ -7,7 +7,6 @@ of a series), a smoothing in time (:func:`time_smooth`).
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -18,6 +17,7 @@ from .readers import SnapshotSeries
 from .series import EachSnapshot, Job, Skipped, TimeAverage, TimeSmoother, TimeSmoothing, run
 from .series.loop import check_support_and_overlap
 from .series.schedulers import SCHEDULERS, check_scheduler
+from .series.stationarity import checked_metadata
 from .snapshot import Snapshot
 
 if TYPE_CHECKING:
@@ -132,12 +132,9 @@ def coarse_grain(
         pass
     a, info = avg.average, avg.info
     assert a is not None and info is not None  # run() refuses an empty series
-    steady = avg.drift.check()
-    drift_note = steady.message()
-    if drift_note is not None:
-        warnings.warn(drift_note, stacklevel=2)
+    steady = checked_metadata(avg.drift)
     return Fields(a.mean_sums(), mesh, times=a.times, dim=a.dim, empty_axis=a.empty_axis, n_snapshots=a.n,
-                  se=a.standard_errors(), metadata={**info.metadata, **steady.metadata()}, **common)
+                  se=a.standard_errors(), metadata={**info.metadata, **steady}, **common)
 
 
 def coarse_grain_each(

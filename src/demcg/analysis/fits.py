@@ -308,16 +308,7 @@ def fit_bagnold(
     ok = np.isfinite(yy) & np.isfinite(uu)
     yy, uu = yy[ok], uu[ok]
     bottom, surface = _bed_from_density(yy, ok, rho, rho_y, fraction)
-    if isinstance(base, str):
-        if base != "flow" or bottom is None or surface is None:
-            raise ParameterError(f"base must be a coordinate or 'flow' (with rho), got {base!r}")
-        base, base_source = flow_base(yy, uu, bottom, surface), "shear-rate peak"
-    if base is None:
-        base_source = "density" if bottom is not None else "min(y)"
-        base = bottom if bottom is not None else (float(np.min(yy)) if yy.size else 0.0)
-    base = float(base)
-    if not (math.isfinite(wall_zone) and wall_zone >= 0):
-        raise ParameterError(f"wall_zone must be a non-negative length, got {wall_zone:g}")
+    base, base_source = _bagnold_base(yy, uu, base, base_source, bottom, surface, wall_zone)
     h_source = "given"
     if h is None:
         if surface is not None:
@@ -348,6 +339,22 @@ def fit_bagnold(
         r2=r2, rms=rms, n=int(z.size), y_range=(float(ysel.min()), float(ysel.max())), column=column,
         base_source=base_source or "given", wall_zone=float(wall_zone), fit_range=(float(lo), float(hi)),
     )
+
+
+def _bagnold_base(yy: FloatArray, uu: FloatArray, base: float | str | None, source: str | None,
+                  bottom: float | None, surface: float | None, wall_zone: float) -> tuple[float, str | None]:
+    """The base of :func:`fit_bagnold` (given, ``"flow"``, or the bed bottom) and where it came from."""
+    if not (math.isfinite(wall_zone) and wall_zone >= 0):
+        raise ParameterError(f"wall_zone must be a non-negative length, got {wall_zone:g}")
+    if isinstance(base, str):
+        if base != "flow" or bottom is None or surface is None:
+            raise ParameterError(f"base must be a coordinate or 'flow' (with rho), got {base!r}")
+        return flow_base(yy, uu, bottom, surface), "shear-rate peak"
+    if base is None:
+        if bottom is not None:
+            return bottom, "density"
+        return (float(np.min(yy)) if yy.size else 0.0), "min(y)"
+    return float(base), source
 
 
 def _bed_from_density(yy: FloatArray, ok: NDArray[np.bool_], rho: ArrayLike | None, rho_y: ArrayLike | None,

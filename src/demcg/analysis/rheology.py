@@ -69,6 +69,7 @@ from ..errors import ParameterError
 from ..fields import Fields
 from ..fields.vocab import UNITS, in_plane_axes
 from ..series import Consumer, Job, SeriesInfo, TimeAverager, Welford
+from ..series.stationarity import Drift, checked_metadata
 
 if TYPE_CHECKING:
     import xarray
@@ -686,6 +687,7 @@ class RheologySums(Consumer):
         self.average: TimeAverager | None = None
         self.gradients: GradientSums | None = None
         self.moments = Welford()
+        self.drift = Drift()
 
     def prepare(self, info: SeriesInfo, job: Job) -> None:
         self.info, self.mesh = info, job.mesh
@@ -696,6 +698,7 @@ class RheologySums(Consumer):
         assert self.average is not None
         sums = job.deposit(snap)
         self.average.add(sums, snap.time, dim=snap.dim)
+        self.drift.add(snap)
         g = gradient_sums(snap, job.mesh, job.kernel) if self.analytic else None
         if g is not None:
             self.gradients = g if self.gradients is None else self.gradients + g
@@ -712,7 +715,7 @@ class RheologySums(Consumer):
         n = avg.n
         return RheologyFields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
                               n_snapshots=n, se=avg.standard_errors() if n > 1 else {},
-                              metadata=dict(info.metadata), **self.fields_kw,
+                              metadata={**info.metadata, **checked_metadata(self.drift, 4)}, **self.fields_kw,
                               gradients=None if self.gradients is None else self.gradients.scaled(1.0 / n),
                               rheology_se=self.moments.standard_errors() if n > 1 else {})
 

@@ -41,6 +41,7 @@ from .loop import (
 )
 from .runner import prefetched, progress_bar, run
 from .schedulers import SCHEDULERS, check_scheduler, is_serial, open_scheduler
+from .stationarity import checked_metadata
 
 if TYPE_CHECKING:
     from ..meshes import MeshBase
@@ -70,4 +71,4 @@ def time_average(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, *, 
         pass
     if avg.average is None or avg.info is None:  # pragma: no cover - run() refuses an empty series
         raise ParameterError("no snapshots to coarse-grain (the series is empty)")
-    return avg.average, dict(avg.info.metadata)
+    return avg.average, {**avg.info.metadata, **checked_metadata(avg.drift)}

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..snapshot import Snapshot
 
-__all__ = ["Drift", "Stationarity", "MIN_SNAPSHOTS"]
+__all__ = ["Drift", "Stationarity", "MIN_SNAPSHOTS", "checked_metadata"]
 
 #: the fewest snapshots whose drift is tested (two for the line, two degrees of freedom)
 MIN_SNAPSHOTS = 4
@@ -134,3 +134,15 @@ def _line_change(t: np.ndarray, y: np.ndarray, span: float) -> tuple[float, floa
     res = y - y.mean() - slope * tc
     s2 = float(np.sum(res**2)) / (t.size - 2)
     return slope * span, math.sqrt(s2 / sxx) * span
+
+
+def checked_metadata(drift: Drift, stacklevel: int = 3) -> dict[str, Any]:
+    """:meth:`Drift.check` of a finished time average: one warning when it is not stationary, and the metadata
+    that records the verdict (the same in every time-averaging call)."""
+    import warnings
+
+    verdict = drift.check()
+    note = verdict.message()
+    if note is not None:
+        warnings.warn(note, stacklevel=stacklevel)
+    return verdict.metadata()
