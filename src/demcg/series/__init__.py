@@ -37,7 +37,9 @@ from .loop import (
     Skipped,
     check_support_and_overlap,
     fixed_particles_label,
+    force_check_metadata,
     snapshot_metadata,
+    worst_force_check,
 )
 from .runner import prefetched, progress_bar, run
 from .schedulers import SCHEDULERS, check_scheduler, is_serial, open_scheduler
@@ -50,7 +52,8 @@ __all__ = [
     "run", "Consumer", "Job", "SeriesInfo", "Skipped", "EachSnapshot", "TimeAverage", "TimeSmoothing",
     "TimeAverager", "TimeSmoother", "SmoothedSums", "Welford", "time_average", "prefetched", "progress_bar",
     "check_support_and_overlap", "snapshot_metadata", "fixed_particles_label", "SCHEDULERS", "check_scheduler",
-    "is_serial", "open_scheduler", "deposit", "deposit_blocks", "split_snapshot",
+    "is_serial", "open_scheduler", "deposit", "deposit_blocks", "split_snapshot", "force_check_metadata",
+    "worst_force_check",
 ]
 
 

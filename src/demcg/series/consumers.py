@@ -11,7 +11,7 @@ from ..fields import Fields
 from ..meshes.uniform import UniformGrid
 from ..snapshot import Snapshot
 from .averaging import SmoothedSums, TimeAverager, TimeSmoother
-from .loop import Consumer, Job, SeriesInfo
+from .loop import Consumer, Job, SeriesInfo, force_check_metadata, worst_force_check
 
 __all__ = ["EachSnapshot", "TimeAverage", "TimeSmoothing"]
 
@@ -73,7 +73,14 @@ class TimeAverage(Consumer):
             self._times.append(snap.time)
         else:
             self.average.add(job.deposit(snap), snap.time, dim=snap.dim)
+        self._fold(job.metadata(snap))
         return ()
+
+    def _fold(self, meta: dict[str, Any]) -> None:
+        """The average's force check: the worst of its snapshots' (:func:`~demcg.series.loop.worst_force_check`)."""
+        assert self.info is not None
+        if force_check_metadata(meta):
+            self.info.metadata.update(worst_force_check(self.info.metadata, meta))
 
     def close(self, job: Job) -> tuple[()]:
         if self._running is not None and self.average is not None:
@@ -89,6 +96,8 @@ class TimeAverage(Consumer):
             self.average, self.info = other.average, other.info
         else:
             self.average.merge(other.average)
+            assert other.info is not None
+            self._fold(other.info.metadata)
 
     def merged_times(self) -> list[float]:
         return [] if self.average is None else list(self.average.times)
@@ -112,6 +121,7 @@ class TimeSmoothing(Consumer):
         self.smoother = smoother
         self.fields_kw = dict(fields_kw)
         self.info: SeriesInfo | None = None
+        self._checks: dict[float, dict[str, Any]] = {}  # force check of each snapshot still in a window
         #: what the metadata of every output records about the smoothing
         self.description: dict[str, Any] = {
             "time_smoothing": f"gaussian, width {smoother.width:g} s, cut at {smoother.cutoff:g} widths, "
@@ -121,17 +131,26 @@ class TimeSmoothing(Consumer):
     def prepare(self, info: SeriesInfo, job: Job) -> None:
         self.info = info
 
+    def _metadata(self, sm: SmoothedSums) -> dict[str, Any]:
+        """An output's metadata: the first snapshot's, with the worst force check of its window's snapshots."""
+        assert self.info is not None
+        meta = {k: v for k, v in self.info.metadata.items() if not k.startswith("force_")}
+        for t in sm.times:
+            meta = worst_force_check(meta, self._checks.get(float(t), {}))
+        if sm.times:  # snapshots before this window's first are in no later window
+            first = min(float(t) for t in sm.times)
+            self._checks = {t: c for t, c in self._checks.items() if t >= first}
+        return {**meta, **self.description, "smoothing_times": list(sm.times), "smoothing_weights": list(sm.weights)}
+
     def _fields(self, outs: list[SmoothedSums], job: Job) -> list[Fields]:
         assert self.info is not None
         return [Fields(sm.sums, job.mesh, times=(sm.time,), dim=self.info.dim, empty_axis=self.info.empty_axis,
-                       n_snapshots=len(sm.times),
-                       metadata={**self.info.metadata, **self.description, "smoothing_times": list(sm.times),
-                                 "smoothing_weights": list(sm.weights)},
-                       **self.fields_kw)
+                       n_snapshots=len(sm.times), metadata=self._metadata(sm), **self.fields_kw)
                 for sm in outs]
 
     def single(self, snap: Snapshot, job: Job) -> list[Fields]:
         t = float(snap.time)
+        self._checks[t] = force_check_metadata(job.metadata(snap))
         return self._fields(self.smoother.add(job.deposit(snap), t), job)
 
     def close(self, job: Job) -> list[Fields]:

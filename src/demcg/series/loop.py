@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from ..meshes import MeshBase
 
 __all__ = ["Consumer", "Job", "SeriesInfo", "Skipped", "serial", "check_support_and_overlap",
-           "snapshot_metadata", "fixed_particles_label"]
+           "snapshot_metadata", "fixed_particles_label", "force_check_metadata", "worst_force_check"]
 
 
 def fixed_particles_label(exclude_fixed: bool) -> str:
@@ -40,10 +40,40 @@ def fixed_particles_label(exclude_fixed: bool) -> str:
     return "boundary (excluded)" if exclude_fixed else "particles"
 
 
+def force_check_metadata(meta: dict[str, Any]) -> dict[str, Any]:
+    """The reader's check of the contact forces, from a snapshot's metadata: the ``force_*`` keys with a
+    scalar or string value (OpenFOAM: ``force_check``, ``force_check_force``, ``force_reconciled``,
+    ``force_reconcile_*``, see :mod:`demcg.readers.openfoam.check`); ``{}`` for readers that write the forces."""
+    return {k: v.item() if isinstance(v, np.generic) else v for k, v in meta.items()
+            if k.startswith("force_") and isinstance(v, (str, int, float, bool, np.integer, np.floating))}
+
+
+def worst_force_check(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    """The force check of an output made from several snapshots (a time average, a smoothing window): per
+    key the worst of ``a`` and ``b`` (numbers: the largest, precisions: the smallest; ``force_check``: the
+    first failure; other strings: both when they differ). Keys outside the check are ``a``'s."""
+    out = dict(a)
+    for k, v in force_check_metadata(b).items():
+        if k not in out:
+            out[k] = v
+        elif isinstance(v, str) or isinstance(out[k], str):
+            old = str(out[k])
+            if k == "force_check":
+                out[k] = old if old.startswith("failed") or not str(v).startswith("failed") else v
+            elif str(v) not in old.split(" | "):
+                out[k] = f"{old} | {v}"
+        elif "precision" in k:
+            out[k] = min(out[k], v)
+        else:
+            out[k] = max(out[k], v)
+    return out
+
+
 def snapshot_metadata(snap: Snapshot, exclude_fixed: bool) -> dict[str, Any]:
-    """The metadata a snapshot gives its fields: source, format and how fixed particles were treated (a new
-    dict, no reference to the snapshot)."""
-    return {"source": snap.source, "format": snap.format, "fixed_particles": fixed_particles_label(exclude_fixed)}
+    """The metadata a snapshot gives its fields: source, format, how fixed particles were treated and the
+    reader's force check (:func:`force_check_metadata`); a new dict, no reference to the snapshot."""
+    return {"source": snap.source, "format": snap.format, "fixed_particles": fixed_particles_label(exclude_fixed),
+            **force_check_metadata(snap.metadata or {})}
 
 
 def mesh_bounds(mesh: Any) -> np.ndarray | None:
