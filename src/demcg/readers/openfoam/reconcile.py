@@ -22,6 +22,13 @@ cannot be explained by the written precision: a parcel that needs its ``f``/``to
 :data:`SLACK_MAX` units of their last written digit, or a position moved by more than :data:`SHIFT_MAX` units
 of its last digit, or a contact force by more than :data:`FORCE_MAX` times its expected error.
 
+Why the positions are unknowns too (measured on the hopper tutorial's 3300 parcels at 6 digits): the linear
+problem of the contact forces alone at the written positions (one sparse KKT solve) has 8739 force unknowns
+for 15312 sums: it cannot meet them (relative residual 1.3e-5, the torque sums need the lever arms of the
+true positions) and leaves the forces 2.9e-2 of max|F| off the 15-digit truth (plain recovery: 7.1e-2),
+short of the 10x target. One linearised step with the positions at the final weights diverges (moves of
+480 digits). The staged Gauss-Newton gets 1.2e-4 in 16 factorisations (6 s of CPU time).
+
 The pair model used for the position derivatives is :func:`.forces.pair_force_jacobian` (OpenFOAM's, with
 the sliding direction frozen). Wall forces do not depend on the parcel positions (OpenFOAM writes the
 contact vector ``pRel`` itself); they change only by their own correction.
