@@ -8,7 +8,7 @@ with both wall patches): the recovered contact forces summed per parcel reproduc
 torque to 1e-8 of max|f|; the decomposed and the reconstructed case give the same snapshot; the
 ``walls`` patch's own coefficients are the ones used (with its Young's modulus changed, the check fails).
 
-Measured on this 2-core machine (load ~6): the solver ~100 s of the module's ~2 min.
+Measured on this 2-core machine at load 6-8: the module takes ~2.5 min, the solver 100-150 s of it.
 """
 
 from __future__ import annotations

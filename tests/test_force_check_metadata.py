@@ -2,7 +2,7 @@
 
 Real data: the hopper slices (hopper15 exact, hopper6 the same state written with 6 digits, whose check fails
 and which the default ``reconcile="auto"`` reconciles). The fields of one snapshot carry that snapshot's check;
-an average or a smoothing carries the worst check of the snapshots that went into it.
+an average, a smoothing or a rheology average carries the worst check of the snapshots that went into it.
 """
 
 from __future__ import annotations
@@ -72,6 +72,10 @@ def test_average_and_smoothing_carry_the_worst_check(snaps: dict[str, demcg.Snap
     assert avg.attrs["force_check_force"] == s6.metadata["force_check_force"]  # the largest error
     assert avg.attrs["force_reconciled"] == "no | yes"
     assert avg.attrs["force_reconcile_force_change_max"] == s6.metadata["force_reconcile_force_change_max"]
+    from demcg.analysis.rheology import coarse_grain_rheology
+
+    rh = coarse_grain_rheology([s15, s6], GRID, Gaussian(0.006, cutoff=5.0))
+    assert rh.attrs["force_check"] == s6.metadata["force_check"] and rh.attrs["force_reconciled"] == "no | yes"
     late = replace(s15, time=s6.time + 1.0)  # far from the first output's window
     outs = list(demcg.time_smooth([s15, s6, late], GRID, Gaussian(0.006), width=0.01, times=[s15.time, late.time],
                                   fields=["sigma_c"]))

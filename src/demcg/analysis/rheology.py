@@ -68,7 +68,7 @@ from scipy.spatial import cKDTree
 from ..errors import ParameterError
 from ..fields import Fields
 from ..fields.vocab import UNITS, in_plane_axes
-from ..series import Consumer, Job, SeriesInfo, TimeAverager, Welford
+from ..series import Consumer, Job, SeriesInfo, TimeAverager, Welford, worst_force_check
 
 if TYPE_CHECKING:
     import xarray
@@ -702,6 +702,8 @@ class RheologySums(Consumer):
         one = Fields(sums, job.mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis, **self.fields_kw)
         r = rheology_arrays(one, gradients=g, d=self.d, rho_p=self.rho_p)
         self.moments.add({k: r[k] for k in ("gamma_dot", "I", "mu")})
+        if self.info is not None:  # the average's force check: the worst of its snapshots'
+            self.info.metadata.update(worst_force_check(self.info.metadata, job.metadata(snap)))
         return ()
 
     def result(self) -> RheologyFields:
