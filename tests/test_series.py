@@ -151,7 +151,8 @@ def test_mixed_dimensions_and_non_snapshots_are_refused() -> None:
 # ------------------------------------------------------------------------------------------ metadata
 def test_the_same_metadata_from_every_call() -> None:
     """The first snapshot's source and format, and how fixed particles were treated (rheology had no
-    fixed_particles before the series loop)."""
+    fixed_particles before the series loop); the reader's force check: the snapshot's, or the worst of an
+    average's snapshots."""
     grid = UniformGrid([0, 0, 0], [0.05, 0.15, 0.015], (1, 30, 1), average=("x", "z"))
     k = Gaussian(0.0025, cutoff=5.0)
     first = demcg.read(DEMO, "first")
@@ -160,8 +161,17 @@ def test_the_same_metadata_from_every_call() -> None:
     sm = next(demcg.time_smooth(demcg.read_series(DEMO, "all"), grid, k, 0.3))
     rh = coarse_grain_rheology(demcg.read_series(DEMO, "all"), grid, k)
     one = demcg.coarse_grain(first, grid, k)
-    assert avg.metadata == rh.metadata == one.metadata == want
+    force = {k for k in avg.metadata if k.startswith("force_")}  # the reader's force check (OpenFOAM)
+    assert force and {k for k in one.metadata if k.startswith("force_")} == force
+    assert {k: v for k, v in avg.metadata.items() if k not in force} == want
+    assert {k: v for k, v in one.metadata.items() if k not in force} == want
+    assert {k: v for k, v in rh.metadata.items() if k not in force} == want
     assert {key: sm.metadata[key] for key in want} == want and sm.metadata["smoothing_width"] == 0.3
+    # one snapshot: its own check; an average: the worst over its snapshots (the same for every average)
+    assert all(one.metadata[k] == first.metadata[k] for k in force)
+    assert all(avg.metadata[k] == rh.metadata[k] for k in force)
+    worst = max(s.metadata["force_check_force"] for s in demcg.read_series(DEMO, "all"))
+    assert avg.metadata["force_check_force"] == worst >= one.metadata["force_check_force"]
 
 
 # ------------------------------------------------------------------------------------------ Ctrl-C, resume
