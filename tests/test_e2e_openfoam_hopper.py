@@ -8,7 +8,8 @@ with both wall patches): the recovered contact forces summed per parcel reproduc
 torque to 1e-8 of max|f|; the decomposed and the reconstructed case give the same snapshot; the
 ``walls`` patch's own coefficients are the ones used (with its Young's modulus changed, the check fails).
 
-Measured on this 2-core machine at load 6-8: the module takes ~2.5 min, the solver 100-150 s of it.
+Measured on this 2-core machine: the module takes ~2.5 min at load 6-8 (the solver 100-150 s of it), 4.5 min
+in the whole suite at load 9 (setup 270 s).
 """
 
 from __future__ import annotations
