@@ -151,7 +151,8 @@ def test_mixed_dimensions_and_non_snapshots_are_refused() -> None:
 # ------------------------------------------------------------------------------------------ metadata
 def test_the_same_metadata_from_every_call() -> None:
     """The first snapshot's source and format, and how fixed particles were treated (rheology had no
-    fixed_particles before the series loop)."""
+    fixed_particles before the series loop); the reader's force check: the snapshot's, or the worst of an
+    average's snapshots."""
     grid = UniformGrid([0, 0, 0], [0.05, 0.15, 0.015], (1, 30, 1), average=("x", "z"))
     k = Gaussian(0.0025, cutoff=5.0)
     first = demcg.read(DEMO, "first")
@@ -162,9 +163,18 @@ def test_the_same_metadata_from_every_call() -> None:
     one = demcg.coarse_grain(first, grid, k)
     # a time average also records whether its series is stationary (the same verdict from both averages)
     assert avg.metadata == rh.metadata and avg.metadata["stationary"] == 1
-    assert {k: v for k, v in avg.metadata.items() if k != "stationary" and not k.startswith("drift_")} == want
-    assert one.metadata == want
+    force = {k for k in avg.metadata if k.startswith("force_")}  # the reader's force check (OpenFOAM)
+    assert force and {k for k in one.metadata if k.startswith("force_")} == force
+    drift = {k for k in avg.metadata if k == "stationary" or k.startswith("drift_")}
+    assert {k: v for k, v in avg.metadata.items() if k not in force | drift} == want
+    assert {k: v for k, v in one.metadata.items() if k not in force} == want
+    assert {k: v for k, v in rh.metadata.items() if k not in force | drift} == want
     assert {key: sm.metadata[key] for key in want} == want and sm.metadata["smoothing_width"] == 0.3
+    # one snapshot: its own check; an average: the worst over its snapshots (the same for every average)
+    assert all(one.metadata[k] == first.metadata[k] for k in force)
+    assert all(avg.metadata[k] == rh.metadata[k] for k in force)
+    worst = max(s.metadata["force_check_force"] for s in demcg.read_series(DEMO, "all"))
+    assert avg.metadata["force_check_force"] == worst >= one.metadata["force_check_force"]
 
 
 # ------------------------------------------------------------------------------------------ Ctrl-C, resume

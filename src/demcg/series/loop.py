@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from ..meshes import MeshBase
 
 __all__ = ["Consumer", "Job", "SeriesInfo", "Skipped", "serial", "check_support_and_overlap",
-           "snapshot_metadata", "fixed_particles_label"]
+           "snapshot_metadata", "fixed_particles_label", "force_check_metadata", "worst_force_check"]
 
 
 def fixed_particles_label(exclude_fixed: bool) -> str:
@@ -46,14 +46,46 @@ CARRIED = ("unit_system", "time_unit", "force_balance", "force_balance_error", "
            "force_balance_cause", "walls_missing", "contact_zero_force")
 
 
+def force_check_metadata(meta: dict[str, Any]) -> dict[str, Any]:
+    """The reader's check of the contact forces, from a snapshot's metadata: the ``force_*`` keys with a
+    scalar or string value (OpenFOAM: ``force_check``, ``force_check_force``, ``force_reconciled``,
+    ``force_reconcile_*``, see :mod:`demcg.readers.openfoam.check`); ``{}`` for readers that write the forces."""
+    return {k: v.item() if isinstance(v, np.generic) else v for k, v in meta.items()
+            if k.startswith("force_") and isinstance(v, (str, int, float, bool, np.integer, np.floating))}
+
+
+def worst_force_check(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    """The force check of an output made from several snapshots (a time average, a smoothing window): per
+    key the worst of ``a`` and ``b`` (numbers: the largest, precisions: the smallest; ``force_check``: the
+    first failure; other strings: both when they differ). Keys outside the check are ``a``'s."""
+    out = dict(a)
+    for k, v in force_check_metadata(b).items():
+        if k not in out:
+            out[k] = v
+        elif isinstance(v, str) or isinstance(out[k], str):
+            old = str(out[k])
+            if k == "force_check":
+                out[k] = old if old.startswith("failed") or not str(v).startswith("failed") else v
+            elif str(v) not in old.split(" | "):
+                out[k] = f"{old} | {v}"
+        elif "precision" in k:
+            out[k] = min(out[k], v)
+        else:
+            out[k] = max(out[k], v)
+    return out
+
+
 def snapshot_metadata(snap: Snapshot, exclude_fixed: bool) -> dict[str, Any]:
-    """The metadata a snapshot gives its fields: source, format, how fixed particles were treated, and the
-    reader's :data:`CARRIED` keys it has (a new dict, no reference to the snapshot)."""
+    """The metadata a snapshot gives its fields: source, format, how fixed particles were treated, the
+    reader's :data:`CARRIED` keys it has and its force check (:func:`force_check_metadata`); a new dict, no
+    reference to the snapshot."""
     out: dict[str, Any] = {"source": snap.source, "format": snap.format,
                            "fixed_particles": fixed_particles_label(exclude_fixed)}
-    out.update({k: snap.metadata[k] for k in CARRIED if isinstance(snap.metadata.get(k), str | int | float)})
+    meta = snap.metadata or {}
+    out.update({k: meta[k] for k in CARRIED if isinstance(meta.get(k), str | int | float)})
+    out.update(force_check_metadata(meta))
     if snap.atom_stress is not None:  # what the sigma_atom field is made of (Fields refuses it otherwise)
-        out["atom_stress"] = str(snap.metadata.get("atom_stress_terms") or "Snapshot.atom_stress")
+        out["atom_stress"] = str(meta.get("atom_stress_terms") or "Snapshot.atom_stress")
     return out
 
 
