@@ -70,8 +70,8 @@ def test_star_import_works() -> None:
 
 def test_info_on_the_demo_loads_only_what_reading_needs() -> None:
     """``demcg info`` on the bundled case (read, recover the forces, check them against f) needs numpy,
-    foamlib and rich, not the engine's compiler, the mesh or plotting libraries (numba's import and cache
-    load alone cost ~0.8 s)."""
+    foamlib and rich, not the engine's compiler, the mesh or plotting libraries, nor scipy (numba's import
+    and cache load alone cost ~0.8 s, scipy.sparse ~0.3 s; a reconciliation imports scipy when it runs)."""
     setup = ("from demcg.cli import main\n"
              "from demcg.readers.openfoam import demo_case\n"
              "with contextlib.redirect_stdout(io.StringIO()):\n"
@@ -79,5 +79,5 @@ def test_info_on_the_demo_loads_only_what_reading_needs() -> None:
              "assert rc == 0, rc")
     loaded = set(_loaded(setup))
     assert loaded.isdisjoint({"numba", "llvmlite", "pyvista", "vtk", "vtkmodules", "dask", "distributed",
-                              "matplotlib", "xarray", "pandas"}), loaded
+                              "matplotlib", "xarray", "pandas", "scipy"}), loaded
     assert {"numpy", "foamlib", "rich"} <= loaded

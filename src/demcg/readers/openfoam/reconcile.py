@@ -37,16 +37,16 @@ contact vector ``pRel`` itself); they change only by their own correction.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.csgraph as csgraph
-import scipy.sparse.linalg as spl
 from numpy.typing import NDArray
 
 from ...errors import InputError
 from .forces import ContactModel, PairState, pair_force_jacobian, skew
+
+if TYPE_CHECKING:  # scipy.sparse is imported where a reconciliation runs: a plain read does not load it
+    import scipy.sparse as sp
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -125,6 +125,8 @@ class Problem:
 
 def _coo(rows0: IntArray, cols0: IntArray, blk: FloatArray, shape: tuple[int, int]) -> sp.coo_matrix:
     """Blocks ``blk[k]`` (p x q) placed at (rows0[k], cols0[k]) of a sparse matrix."""
+    import scipy.sparse as sp
+
     m, p, q = blk.shape
     r = np.broadcast_to(rows0[:, None, None] + np.arange(p)[None, :, None], (m, p, q))
     c = np.broadcast_to(cols0[:, None, None] + np.arange(q)[None, None, :], (m, p, q))
@@ -164,6 +166,9 @@ def _min_norm(blocks: list[sp.csr_matrix], r: FloatArray) -> tuple[list[FloatArr
     """The smallest ``u = (u_1, ...)`` with ``sum_i M_i u_i = r``: ``u_i = M_i^T y`` with
     ``(sum_i M_i M_i^T) y = r`` (SuperLU on the Jacobi-scaled system, then iterative refinement so that the
     constraints hold to round-off). Also returns the relative residual of the constraints."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spl
+
     G = blocks[0] @ blocks[0].T
     for m in blocks[1:]:
         G = G + m @ m.T
@@ -206,6 +211,8 @@ class _State:
 
 def _inner(pb: Problem, x: FloatArray) -> _State:
     """At fixed positions ``x`` (3 N,): the smallest corrections that meet the constraints exactly."""
+    import scipy.sparse as sp
+
     h, F, J, B = _model(pb, x)
     rows = pb.rows
     M2 = (B[rows] @ sp.diags(pb.sig_f)).tocsr()
@@ -219,6 +226,8 @@ def _inner(pb: Problem, x: FloatArray) -> _State:
 def _gauss_newton(pb: Problem, st: _State, max_iter: int = MAX_ITER) -> tuple[_State, int]:
     """Levenberg-Marquardt damped Gauss-Newton on the positions from ``st``; returns the final iterate and
     the number of accepted steps."""
+    import scipy.sparse as sp
+
     lam, steps = 1e-6, 0
     rows = pb.rows
     for _ in range(max_iter):
@@ -435,6 +444,9 @@ def _undetermined(pb: Problem, B: sp.csr_matrix) -> dict[str, int]:
     """How far the per-parcel sums determine the contact forces: equations, unknowns, rigid position
     modes (translations of a connected cluster, which change no force) and the number of contact-force
     combinations the sums leave free (at least unknowns - equations)."""
+    import scipy.sparse as sp
+    import scipy.sparse.csgraph as csgraph
+
     active = pb.active
     n_act = int(active.sum())
     adj = sp.coo_matrix((np.ones(pb.c), (pb.a, pb.b)), shape=(pb.n, pb.n))
