@@ -946,7 +946,9 @@ def _mui_identifiability(ii: FloatArray, mm: FloatArray, v: dict[str, float], fr
 def _resolves_i_dependence(mm: FloatArray, res: FloatArray, k: int, alpha: float = 0.05) -> bool:
     """F-test of the ``k``-parameter mu(I) fit (residuals ``res``) against a constant mu: does the law describe
     the data significantly better (p < ``alpha``)? A steady chute at one angle (mu = tan(theta)) does not."""
-    from scipy.stats import f as f_dist
+    from scipy.special import (
+        fdtrc,  # the F distribution's survival function (scipy.stats costs ~1 s to import)
+    )
 
     n = mm.size
     rss1 = float(np.sum(res**2))
@@ -956,7 +958,7 @@ def _resolves_i_dependence(mm: FloatArray, res: FloatArray, k: int, alpha: float
     if rss1 <= 1e-30 * rss0:
         return True
     F = ((rss0 - rss1) / (k - 1)) / (rss1 / (n - k))
-    return bool(F > 0 and float(f_dist.sf(F, k - 1, n - k)) < alpha)
+    return bool(F > 0 and float(fdtrc(k - 1, n - k, F)) < alpha)
 
 
 def fit_mui(

@@ -100,7 +100,7 @@ class Drift:
 
     def check(self) -> Stationarity:
         """The drift of each quantity across the window and the verdict (see the module docstring)."""
-        from scipy.stats import t as t_dist
+        from scipy.special import stdtrit  # Student's t quantile (scipy.stats costs ~1 s to import)
 
         rec = np.array(sorted(self.records), dtype=np.float64).reshape(-1, 5)
         n = rec.shape[0]
@@ -112,7 +112,7 @@ class Drift:
         names = ["kinetic_energy", "u_x", "u_y", "u_z"]
         # the velocity components that move: those whose mean is not negligible next to the speed
         speed = float(np.max(np.abs(rec[:, 2:].mean(axis=0)))) if n else 0.0
-        crit = float(t_dist.ppf(1.0 - ALPHA / 2.0, n - 2))
+        crit = float(stdtrit(n - 2, 1.0 - ALPHA / 2.0))
         drifts: dict[str, tuple[float, float, float]] = {}
         drifting: list[str] = []
         for k, name in enumerate(names, start=1):
