@@ -840,7 +840,6 @@ def _mui_solve(ii: FloatArray, mm: FloatArray, free: list[str], values: dict[str
                i0_bounds: tuple[float, float], p0: tuple[float, float, float] | None) -> dict[str, float]:
     """Least squares over the ``free`` parameters (bounded: mu_s >= 0, mu_2 - mu_s >= 0, log I0 in its range),
     from several starts; returns all three parameters."""
-    from scipy.optimize import least_squares
 
     lo_i0, hi_i0 = math.log(i0_bounds[0]), math.log(i0_bounds[1])
     mu_lo, mu_hi = float(np.min(mm)), float(np.max(mm))
@@ -876,16 +875,7 @@ def _mui_solve(ii: FloatArray, mm: FloatArray, free: list[str], values: dict[str
         if "I0" in free:
             q.append(min(max(math.log(max(i0, 1e-300)), lo_i0 + 1e-9), hi_i0 - 1e-9))
         starts.append(q)
-    best: tuple[float, FloatArray] | None = None
-    for q0 in starts:
-        sol = least_squares(resid, np.asarray(q0, float), bounds=(lb, ub), method="trf", x_scale="jac",
-                            xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=20000)
-        cost = float(np.sum(sol.fun**2))
-        if np.isfinite(cost) and (best is None or cost < best[0]):
-            best = (cost, sol.x)
-    if best is None:
-        raise DemcgError("mu(I) fit did not converge")
-    mu_s, mu_2, I0 = unpack(best[1])
+    mu_s, mu_2, I0 = unpack(_lowest_cost(resid, starts, lb, ub))
     return {"mu_s": mu_s, "mu_2": mu_2, "I0": I0}
 
 
@@ -941,6 +931,23 @@ def _mui_identifiability(ii: FloatArray, mm: FloatArray, v: dict[str, float], fr
     if at_bound["mu_2"] and "I0" in free and "I0" not in loose:
         loose.append("I0")
     return se, [n for n in ("mu_s", "mu_2", "I0") if n in set(loose)]
+
+
+def _lowest_cost(resid: Any, starts: list[list[float]], lb: Any, ub: Any) -> FloatArray:
+    """The bounded least-squares solution of ``resid`` (trust-region reflective) of lowest cost over the
+    starting points ``starts``."""
+    from scipy.optimize import least_squares
+
+    best: tuple[float, FloatArray] | None = None
+    for q0 in starts:
+        sol = least_squares(resid, np.asarray(q0, float), bounds=(lb, ub), method="trf", x_scale="jac",
+                            xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=20000)
+        cost = float(np.sum(sol.fun**2))
+        if np.isfinite(cost) and (best is None or cost < best[0]):
+            best = (cost, sol.x)
+    if best is None:
+        raise DemcgError("mu(I) fit did not converge")
+    return best[1]
 
 
 def _resolves_i_dependence(mm: FloatArray, res: FloatArray, k: int, alpha: float = 0.05) -> bool:
@@ -1049,7 +1056,6 @@ def fit_mui(
 def _mui_fixed_mu2(ii: FloatArray, mm: FloatArray, values: dict[str, float], free: list[str],
                    i0_bounds: tuple[float, float], p0: tuple[float, float, float] | None) -> dict[str, float]:
     """The fit with ``mu_2`` fixed: ``mu_s`` in ``[0, mu_2]`` (and ``I0`` in its range when free)."""
-    from scipy.optimize import least_squares
 
     m2 = values["mu_2"]
     lo_i0, hi_i0 = math.log(i0_bounds[0]), math.log(i0_bounds[1])
@@ -1061,21 +1067,13 @@ def _mui_fixed_mu2(ii: FloatArray, mm: FloatArray, values: dict[str, float], fre
 
     lb = [0.0] + [lo_i0] * with_i0
     ub = [m2] + [hi_i0] * with_i0
-    best: tuple[float, FloatArray] | None = None
     ms0 = min(max(float(np.min(mm)), 1e-9), m2 * (1 - 1e-9))
     i0s = [p0[2]] if p0 is not None else []
     i0s += list(np.geomspace(float(ii.min()), float(ii.max()), 3))
-    for i0 in i0s if with_i0 else [values["I0"]]:
-        q0 = [ms0] + ([min(max(math.log(i0), lo_i0 + 1e-9), hi_i0 - 1e-9)] if with_i0 else [])
-        sol = least_squares(resid, np.asarray(q0, float), bounds=(lb, ub), method="trf", x_scale="jac",
-                            xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=20000)
-        cost = float(np.sum(sol.fun**2))
-        if np.isfinite(cost) and (best is None or cost < best[0]):
-            best = (cost, sol.x)
-    if best is None:
-        raise DemcgError("mu(I) fit did not converge")
-    return {"mu_s": float(best[1][0]), "mu_2": m2,
-            "I0": math.exp(float(best[1][1])) if with_i0 else values["I0"]}
+    starts = [[ms0] + ([min(max(math.log(i0), lo_i0 + 1e-9), hi_i0 - 1e-9)] if with_i0 else [])
+              for i0 in (i0s if with_i0 else [values["I0"]])]
+    best = _lowest_cost(resid, starts, lb, ub)
+    return {"mu_s": float(best[0]), "mu_2": m2, "I0": math.exp(float(best[1])) if with_i0 else values["I0"]}
 
 
 @dataclass(frozen=True)
