@@ -6,7 +6,8 @@ it needs Debian's ``openfoam`` package (``ci/install_system.sh``); without it ev
 
 What is checked, at every written time:
 
-* the times demcg lists are the solver's output times, the exact time is ``uniform/time``'s value;
+* the times demcg lists are the solver's output times, a snapshot's time is its directory name's value (the
+  time as written) and ``uniform/time``'s value is kept in the metadata;
 * particle count == the case's 200 == the solver log's "Current number of parcels";
 * total mass == sum of m_p == the log's "Current mass in system" (1e-12 relative), m_p = rho pi d^3 / 6
   with OpenFOAM's own d and rho;
@@ -146,7 +147,8 @@ def test_times_and_exact_time(case: tuple[Path, Any]) -> None:
     snap = demcg.read(c, time="latest")
     text = (_dir_for(c, times[-1]) / "uniform" / "time").read_text()
     exact = float(re.search(r"^value\s+(\S+);", text, re.M).group(1))  # type: ignore[union-attr]
-    assert snap.time == pytest.approx(exact, rel=1e-14, abs=0.0)
+    assert snap.time == times[-1] == float(_dir_for(c, times[-1]).name)
+    assert snap.metadata["time_value"] == pytest.approx(exact, rel=1e-14, abs=0.0)
     assert snap.format == "openfoam"
 
 

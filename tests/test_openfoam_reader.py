@@ -34,7 +34,8 @@ def test_detect_and_times() -> None:
 
 def test_snapshot_contents() -> None:
     s = readers.read(SILO, time=2.0)
-    assert s.time == 1.99999999999867351  # exact value of 2/uniform/time, not the directory name
+    assert s.time == 2.0  # the directory name's value: the time as written (issue 17)
+    assert s.metadata["time_value"] == 1.99999999999867351  # 2/uniform/time's value, accumulated from deltaT
     p = s.particles
     assert p.n == 624 and s.dim == 2 and s.empty_axis == 2 and s.periodic == (False, False, False)
     np.testing.assert_array_equal(s.bounds, [[0, 0, 0], [0.075, 0.35, 0.005]])
@@ -64,7 +65,7 @@ def test_snapshot_contents() -> None:
 def test_time_matching_and_missing_time() -> None:
     s = next(readers.read_series(DEMO, [4.75]))
     assert abs(s.time - 4.75) < 1e-9 and s.metadata["time_name"] == "4.75"
-    with pytest.raises(InputError, match="does not exist"):
+    with pytest.raises(InputError, match="not an output time; nearest: 4.5, 4.75"):
         readers.read(DEMO, time=4.6)
     with pytest.raises(InputError, match="does not exist"):
         of.read_time(DEMO, 3.0)

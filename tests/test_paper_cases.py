@@ -17,7 +17,7 @@ SILO = "tests/fixtures/openfoam/silo"
 @pytest.fixture(scope="module")
 def chute_profile():
     case = demo_case()
-    s = demcg.read(case, time=0)
+    s = demcg.read(case, index=0)
     grid = demcg.UniformGrid(s.lower, s.upper, (1, 100, 1), average=("x", "z"))
     f = demcg.coarse_grain(demcg.read_series(case), grid, demcg.Gaussian(width=0.0025, mode="cell"))
     return s, grid, f
@@ -59,7 +59,7 @@ def test_chute_stress_signs_and_momentum_balance(chute_profile):
 
 
 def test_silo_pressure_grows_with_depth():
-    s = demcg.read(SILO, time=0)
+    s = demcg.read(SILO, index=0)
     assert s.dim == 2
     grid = demcg.UniformGrid.from_snapshot(s, shape=(1, 70, 1), average=("x",))
     f = demcg.coarse_grain(demcg.read_series(SILO), grid, demcg.Gaussian(width=0.0025, mode="cell"))

@@ -123,7 +123,7 @@ def test_series_knows_its_case_and_iterates_once() -> None:
     assert [r.time for r in rest] == pytest.approx([4.75, 5.0], rel=1e-9)
     assert list(s) == [] and next(s, None) is None  # one pass, like a generator
     assert_same(s.read(4.75), rest[0])  # any time again, whatever the iteration's state
-    with pytest.raises(InputError, match="does not exist"):
+    with pytest.raises(InputError, match="time 4.25 is not one of this series' times; nearest: 4.5"):
         s.read(4.25)  # not one of the selected times
 
 
@@ -134,7 +134,7 @@ def test_series_reads_nothing_before_its_first_use(tmp_path: Path) -> None:
         next(s)
     assert next(s, None) is None  # finished by its error, like a generator
     bad = demcg.read_series(DEMO, "99")
-    with pytest.raises(InputError, match="time 99 does not exist"):
+    with pytest.raises(InputError, match="time 99 is not an output time"):
         bad.times  # noqa: B018
     assert readers.Series(DEMO, "all", format="mercury", cloud="x").format == "mercury"  # as given
 

@@ -14,10 +14,11 @@ from .options import json_option, times_option
 
 
 def _fmt_times(times: list[float]) -> str:
+    """The output times as written (12 significant digits: what ``--times`` matches)."""
     if len(times) > 8:
-        return ", ".join(f"{t:g}" for t in times[:3]) + f", ... ({len(times)} times), " + ", ".join(
-            f"{t:g}" for t in times[-3:])
-    return ", ".join(f"{t:g}" for t in times)
+        return ", ".join(f"{t:.12g}" for t in times[:3]) + f", ... ({len(times)} times), " + ", ".join(
+            f"{t:.12g}" for t in times[-3:])
+    return ", ".join(f"{t:.12g}" for t in times)
 
 
 def gather(path: Path, time: str = "latest", cloud: str | None = None, check_forces: bool = False,

@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import glob as _glob
 import importlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from ..errors import InputError, ParameterError
 from ..snapshot import Snapshot
 from .contract import Reader
+from .times import IndexSpec, TimeSpec, TimesSpec, match_time, select_index, select_times
 
 if TYPE_CHECKING:  # mypy checks that every reader module satisfies the contract
     from . import lammps, mercury, openfoam, vtkfile
@@ -34,15 +35,11 @@ if TYPE_CHECKING:  # mypy checks that every reader module satisfies the contract
     _lammps: Reader = lammps
     _vtkfile: Reader = vtkfile
 
-__all__ = ["FORMATS", "Series", "reader", "detect_format", "list_times", "select_times", "read",
+__all__ = ["FORMATS", "Series", "reader", "detect_format", "list_times", "select_times", "select_index", "read",
            "read_series"]
 
 #: reader modules, tried in this order by :func:`detect_format`
 FORMATS: tuple[str, ...] = ("openfoam", "mercury", "lammps", "vtkfile")
-
-TimeSpec = str | float | int
-TimesSpec = str | Sequence[float] | Sequence[int] | float | int
-
 
 def reader(fmt: str) -> Reader:
     """The reader module of format ``fmt`` (one of :data:`FORMATS`), imported on first use."""
@@ -73,65 +70,8 @@ def list_times(path: str | Path, format: str | None = None, **options: Any) -> l
     return list(reader(fmt).list_times(p, **options))
 
 
-def select_times(available: Sequence[float], spec: TimesSpec, path: str | Path = "") -> list[float]:
-    """Resolve a time selection against the available times.
-
-    ``spec`` is ``"all"``, ``"latest"`` (or ``"first"``), a float time [s], an int index (negative counts
-    from the end), a comma-separated string of times (``"4,4.5,5"``), a ``"T1:T2"`` range (inclusive),
-    or a sequence of floats (times) or ints (indices). A float matches a time to within 1e-9 relative.
-    """
-    avail = list(available)
-    if not avail:
-        raise InputError(path, "no output times found")
-    if isinstance(spec, str):
-        s = spec.strip().lower()
-        if s == "all":
-            return avail
-        if s == "latest":
-            return [avail[-1]]
-        if s == "first":
-            return [avail[0]]
-        if ":" in s:
-            lo_s, hi_s = s.split(":", 1)
-            try:
-                lo = float(lo_s) if lo_s else -float("inf")
-                hi = float(hi_s) if hi_s else float("inf")
-            except ValueError:
-                raise ParameterError(f"bad time range {spec!r}: use T1:T2 with numbers (either may be empty)") from None
-            sel = [t for t in avail if lo - 1e-9 * abs(lo if lo_s else 0) <= t <= hi + 1e-9 * abs(hi if hi_s else 0)]
-            if not sel:
-                raise InputError(path, f"no output time in {spec}; available: {_fmt_times(avail)}")
-            return sel
-        try:
-            items: list[float | int] = [float(x) for x in s.split(",") if x.strip()]
-        except ValueError:
-            raise ParameterError(f"bad time selection {spec!r}: use all, latest, T, T1,T2,... or T1:T2") from None
-        return [_match(avail, t, path) for t in items]
-    if isinstance(spec, bool):
-        raise ParameterError(f"bad time selection {spec!r}")
-    if isinstance(spec, int | float):
-        return [_match(avail, spec, path)]
-    return [_match(avail, t, path) for t in spec]
-
-
-def _fmt_times(avail: Sequence[float]) -> str:
-    if len(avail) > 8:
-        return ", ".join(f"{t:g}" for t in avail[:3]) + ", ..., " + ", ".join(f"{t:g}" for t in avail[-3:])
-    return ", ".join(f"{t:g}" for t in avail)
-
-
-def _match(avail: Sequence[float], t: float | int, path: str | Path) -> float:
-    if isinstance(t, int) and not isinstance(t, bool):
-        if -len(avail) <= t < len(avail):
-            return avail[t]
-        raise InputError(path, f"time index {t} out of range: {len(avail)} output times")
-    for a in avail:
-        if abs(a - t) <= 1e-9 * max(abs(a), abs(t), 1e-300) or a == t:
-            return a
-    raise InputError(path, f"time {t:g} does not exist; available: {_fmt_times(avail)}")
-
-
-def read(path: str | Path, time: TimeSpec = "latest", format: str | None = None, **options: Any) -> Snapshot:
+def read(path: str | Path, time: TimeSpec | None = None, format: str | None = None, *,
+         index: int | None = None, **options: Any) -> Snapshot:
     """Read one snapshot.
 
     Parameters
@@ -139,30 +79,41 @@ def read(path: str | Path, time: TimeSpec = "latest", format: str | None = None,
     path:
         A case directory or a file; the format is detected unless ``format`` is given.
     time:
-        ``"latest"`` (default), ``"first"``, a time in seconds (float), or an index into the output times
-        (int; negative counts from the end).
+        ``"latest"`` (the default), ``"first"``, or a time in the run's time unit (s for SI runs; an ``int``
+        is a time too), matched to the nearest output time within 1e-3 of the output interval, else an
+        :class:`~demcg.errors.InputError` naming the nearest (see :mod:`demcg.readers.times`).
+    index:
+        Instead of ``time``: the position in the output times (negative counts from the end).
     **options:
-        Passed to the reader (e.g. ``cloud="kinematicCloud"`` for OpenFOAM).
+        Passed to the reader (e.g. ``cloud="kinematicCloud"`` for OpenFOAM); an option the reader does not
+        know is refused.
     """
     p = Path(path)
-    fmt = format or detect_format(p)
-    mod = reader(fmt)
+    if time is not None and index is not None:
+        raise ParameterError("give time= or index=, not both")
+    if index is not None and (isinstance(index, bool) or not isinstance(index, int)):
+        raise ParameterError(f"read() takes one index (an int, negative counts from the end), got {index!r}")
     if isinstance(time, str) and time.strip().lower() == "all":
         raise ParameterError("read() takes one time; use read_series() for all of them")
-    sel = select_times(mod.list_times(p, **options), time, p)
+    fmt = format or detect_format(p)
+    mod = reader(fmt)
+    avail = mod.list_times(p, **options)
+    sel = select_index(avail, index, p) if index is not None else select_times(avail, time or "latest", p)
     if len(sel) != 1:
         raise ParameterError(f"read() takes one time; {time!r} selects {len(sel)}: use read_series()")
     return mod.read(p, sel[0], **options)
 
 
-def read_series(path: str | Path, times: TimesSpec = "all", format: str | None = None, **options: Any) -> Series:
+def read_series(path: str | Path, times: TimesSpec | None = None, format: str | None = None, *,
+                index: IndexSpec | None = None, **options: Any) -> Series:
     """Iterate over snapshots, one in memory at a time.
 
-    ``times`` is ``"all"`` (default), ``"latest"``, a list of times [s] or indices, or a string such as
-    ``"4,4.5,5"`` or ``"4:5"``; see :func:`select_times`. The :class:`Series` returned iterates once, like
-    a generator, and reads nothing before it is first used.
+    ``times`` is ``"all"`` (the default), ``"latest"``, a list of times, or a string such as ``"4,4.5,5"``
+    or ``"4:5"``; numbers are times, matched as in :func:`read` (see :func:`select_times`). ``index``
+    selects by position instead: an int, a list of ints or a slice. The :class:`Series` returned iterates
+    once, like a generator, and reads nothing before it is first used.
     """
-    return Series(path, times, format, **options)
+    return Series(path, times, format, index=index, **options)
 
 
 class Series(Iterator[Snapshot]):
@@ -177,16 +128,19 @@ class Series(Iterator[Snapshot]):
 
     Parameters
     ----------
-    path, times, format, **options:
+    path, times, format, index, **options:
         As for :func:`read_series`.
     """
 
-    def __init__(self, path: str | Path, times: TimesSpec = "all", format: str | None = None,
-                 **options: Any) -> None:
+    def __init__(self, path: str | Path, times: TimesSpec | None = None, format: str | None = None, *,
+                 index: IndexSpec | None = None, **options: Any) -> None:
+        if times is not None and index is not None:
+            raise ParameterError("give times= or index=, not both")
         self.path = Path(path)
         #: the reader options (e.g. ``cloud=``, ``dt=``), passed to every reading call
         self.options: dict[str, Any] = dict(options)
         self._spec = times
+        self._index = index
         self._format = format
         self._times: list[float] | None = None
         self._it: Iterator[Snapshot] | None = None
@@ -203,8 +157,9 @@ class Series(Iterator[Snapshot]):
     def times(self) -> list[float]:
         """The selected output times [s], in reading order (listed on first use)."""
         if self._times is None:
-            self._times = select_times(reader(self.format).list_times(self.path, **self.options), self._spec,
-                                       self.path)
+            avail = reader(self.format).list_times(self.path, **self.options)
+            self._times = (select_index(avail, self._index, self.path) if self._index is not None
+                           else select_times(avail, self._spec, self.path))
         return list(self._times)
 
     @property
@@ -234,9 +189,9 @@ class Series(Iterator[Snapshot]):
             close()
 
     def read(self, time: float) -> Snapshot:
-        """The snapshot at ``time`` [s], one of :attr:`times` to 1e-9 relative (read again, whatever the
-        iteration's state)."""
-        (t,) = select_times(self.times, float(time), self.path)
+        """The snapshot at ``time`` [s], one of :attr:`times` (matched as by :func:`read`; read again, whatever
+        the iteration's state)."""
+        t = match_time(self.times, time, self.path, what="one of this series' times")
         return reader(self.format).read(self.path, t, **self.options)
 
     def __getstate__(self) -> dict[str, Any]:

@@ -192,7 +192,9 @@ class FoamCase:
         raise InputError(self.root, f"time {t:g} does not exist (no {t:g}/lagrangian/{self.cloud})")
 
     def exact_time(self, e: TimeEntry) -> float:
-        """The exact time value from ``<t>/uniform/time`` (falls back to the directory name)."""
+        """The time value OpenFOAM accumulated from deltaT, from ``<t>/uniform/time`` (falls back to the
+        directory name). A snapshot's time is the directory name's value (:attr:`TimeEntry.value`, the time
+        as written: 4.5, not 4.500000000002851); this one is kept in its metadata (``time_value``)."""
         f = e.dirs[0] / "uniform" / "time"
         if f.is_file():
             d = _foam_dict(f)

@@ -478,7 +478,7 @@ def force_check(case: FoamCase, e: TimeEntry, nsub: int | None = None, half_kick
     s, tq = rec.per_parcel(raw)
     if raw.f is None:
         raise InputError(raw.source / "f", "file is missing; cannot check the forces")
-    return {"time": case.exact_time(e), "name": e.name, "sum": s, "f": raw.f, "torque_sum": tq,
+    return {"time": e.value, "name": e.name, "sum": s, "f": raw.f, "torque_sum": tq,
             "torque": raw.torque, "rel": _rel_err(s, raw.f),
             "rel_torque": _rel_err(tq, raw.torque) if raw.torque is not None else None,
             "nsub": n, "nsub_source": src, "dt_s": dt_s, "n": raw.n}
@@ -493,7 +493,8 @@ def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None) -> Snapsh
     bounds = case.bounds
     period = bounds[1] - bounds[0]
     m = raw.mass
-    meta: dict[str, Any] = {"cloud": case.cloud, "time_name": e.name, "decomposed": case.decomposed,
+    meta: dict[str, Any] = {"cloud": case.cloud, "time_name": e.name, "time_value": case.exact_time(e),
+                            "decomposed": case.decomposed,
                             "deltaT": case.delta_t(e), "n_pair_records": int(raw.pair_owner.size)}
     npairs = raw.pair_owner.size + raw.wall_owner.size
     if npairs:
@@ -526,7 +527,7 @@ def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None) -> Snapsh
             meta["nSub"] = case.nsub_from_log(e)
     om = raw.L / np.where(m > 0, 0.1 * m * raw.d**2, 1.0)[:, None]
     particles = Particles(raw.ids, raw.x, raw.U, om, raw.d, m, raw.rho, np.zeros(raw.n, bool))
-    snap = Snapshot(time=case.exact_time(e), particles=particles, contacts=contacts, walls=walls,
+    snap = Snapshot(time=e.value, particles=particles, contacts=contacts, walls=walls,
                     bounds=bounds, periodic=case.periodic, dim=case.dim, empty_axis=case.empty_axis,
                     gravity=case.gravity, source=str(raw.source), format="openfoam",
                     wall_names=tuple(case.wall_patches), metadata=meta)
