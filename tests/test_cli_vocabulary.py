@@ -22,9 +22,11 @@ SHORT = {"--times": "-t", "--output": "-o", "--kernel": "-k", "--width": "-w", "
 #: options that mean one thing: the same help text wherever they appear
 SAME_HELP = ("--kernel", "--width", "--cutoff", "--mode", "--times", "--sign", "--contacts", "--quiet",
              "--overwrite", "--scheduler", "--no-se", "--exclude-fixed", "--time-smooth", "--smooth-every",
-             "--json")
+             "--json", "--fixed-types", "--fixed-group", "--fixed-max-speed")
 #: a command that coarse-grains takes the whole kernel vocabulary
 KERNEL_SET = ("--kernel", "--width", "--cutoff", "--mode")
+#: a command that excludes fixed particles lets the user say which are fixed
+FIXED_SET = ("--exclude-fixed", "--fixed-types", "--fixed-group", "--fixed-max-speed")
 
 
 def _commands() -> Iterator[tuple[str, Any]]:
@@ -72,6 +74,13 @@ def test_a_command_that_takes_a_kernel_takes_all_its_options(name: str) -> None:
     opts = _options(COMMANDS[name])
     if "--kernel" in opts:
         assert all(o in opts for o in KERNEL_SET), f"{name}: {[o for o in KERNEL_SET if o not in opts]}"
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_a_command_that_excludes_fixed_particles_can_say_which(name: str) -> None:
+    opts = _options(COMMANDS[name])
+    if "--exclude-fixed" in opts:
+        assert all(o in opts for o in FIXED_SET), f"{name}: {[o for o in FIXED_SET if o not in opts]}"
 
 
 @pytest.mark.parametrize("option", SAME_HELP)

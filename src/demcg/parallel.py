@@ -267,9 +267,14 @@ def fixed_particles_label(exclude_fixed: bool) -> str:
 
 
 def snapshot_metadata(snap: Snapshot, exclude_fixed: bool) -> dict[str, Any]:
-    """The metadata a snapshot gives its fields: source, format and how fixed particles were treated (a new
-    dict, no reference to the snapshot)."""
-    return {"source": snap.source, "format": snap.format, "fixed_particles": fixed_particles_label(exclude_fixed)}
+    """The metadata a snapshot gives its fields: source, format, unit system (``unit_system``, which labels
+    every output), how fixed particles were treated and found (``fixed_by``) (a new dict, no reference to the
+    snapshot)."""
+    meta = {"source": snap.source, "format": snap.format, "fixed_particles": fixed_particles_label(exclude_fixed),
+            "unit_system": str(snap.metadata.get("unit_system") or "si")}
+    if snap.metadata.get("fixed_by") is not None:
+        meta["fixed_by"] = str(snap.metadata["fixed_by"])
+    return meta
 
 
 def _accumulate(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, contacts: str, sign: str,

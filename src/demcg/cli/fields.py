@@ -22,6 +22,10 @@ from .options import (
     bins_option,
     contacts_option,
     cutoff_option,
+    fixed_group_option,
+    fixed_reader_options,
+    fixed_speed_option,
+    fixed_types_option,
     kernel_option,
     mode_option,
     output_option,
@@ -208,7 +212,7 @@ def _peek(series: Iterator[Snapshot], case: Path) -> tuple[Snapshot, Iterator[Sn
 
 @contextlib.contextmanager
 def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
-               series: Iterator[Snapshot]) -> Iterator[tuple[Any, Any]]:
+               series: Iterator[Snapshot], options: dict[str, Any] | None = None) -> Iterator[tuple[Any, Any]]:
     """``--scheduler``: a Dask client for the whole command and a series the workers can read."""
     from ..parallel import SnapshotSeries, check_scheduler, is_serial, open_scheduler
 
@@ -217,7 +221,7 @@ def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
         yield None, series
         return
     with open_scheduler(scheduler) as client:
-        yield client, SnapshotSeries(case, times, first=first)
+        yield client, SnapshotSeries(case, times, first=first, **(options or {}))
 
 
 def _time_label(t: float) -> str:
@@ -308,7 +312,8 @@ _SMOOTH_HELP = ("Smooth in time with a Gaussian of this standard deviation in s 
 _EVERY_HELP = ("With --time-smooth: output every DT s from the first selected time (default: at the selected "
                "snapshot times).")
 _FIXED_HELP = ("Fixed particles (e.g. a MercuryDPM rough base) as a boundary, as MercuryCG: out of the particle "
-               "fields, their contacts count as wall contacts (uniform grids only).")
+               "fields, their contacts count as wall contacts (uniform grids only). Which are fixed: MercuryDPM's "
+               "invMass 0, else --fixed-types/--fixed-group/--fixed-max-speed; none found is an error.")
 
 
 def fields_command(
@@ -335,6 +340,9 @@ def fields_command(
     resume: bool = typer.Option(False, "--resume", help=_RESUME_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
+    fixed_types: str | None = fixed_types_option(),
+    fixed_group: str | None = fixed_group_option(),
+    fixed_max_speed: float | None = fixed_speed_option(),
     time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
 ) -> None:
@@ -371,8 +379,9 @@ def fields_command(
 
         raise InputError(mesh, "no such mesh file")
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)  # validate options early
+    ropts = fixed_reader_options(case, fixed_types, fixed_group, fixed_max_speed)
 
-    first, series = _peek(readers.read_series(case, times), case)
+    first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if counts is not None:
         target = uniform_grid(first, lo, hi, counts, avg_axes)
@@ -382,7 +391,7 @@ def fields_command(
         target = openfoam_mesh(case)
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
-    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+    with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
         if time_smooth is not None:
             _smoothed_output(series, target, kern, output, quiet, kw, time_smooth, smooth_every,
                              _smoothing_times(case, times, smooth_every))
@@ -530,6 +539,9 @@ def profile_command(
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
+    fixed_types: str | None = fixed_types_option(),
+    fixed_group: str | None = fixed_group_option(),
+    fixed_max_speed: float | None = fixed_speed_option(),
     time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
     plot: Path | None = typer.Option(None, "--plot", help="Also draw one column as a PNG: the profile (with its "
@@ -563,8 +575,9 @@ def profile_command(
         check_plot_column(plot_field, names)
         check_target(plot)
     check_target(output)
+    ropts = fixed_reader_options(case, fixed_types, fixed_group, fixed_max_speed)
 
-    first, series = _peek(readers.read_series(case, times), case)
+    first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if first.dim == 2 and first.empty_axis == ax:
         raise ParameterError(f"--axis {AXES[ax]} is the empty axis of this 2-D case")
@@ -580,7 +593,7 @@ def profile_command(
     if time_smooth is not None:
         from ..writers.csv import write_series
 
-        with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+        with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
             outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
                                _smoothing_times(case, times, smooth_every), quiet)
         drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
@@ -594,7 +607,7 @@ def profile_command(
                                   units=drawn[0][2], title=f"Gaussian in time, width {time_smooth:g} s")
             _echo(f"wrote {png}", quiet)
         return
-    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+    with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
         if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
             f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)
         else:

@@ -10,7 +10,18 @@ from typing import Any
 import typer
 
 from ..errors import ParameterError
-from .options import json_option, times_option
+from .options import (
+    fixed_group_option,
+    fixed_reader_options,
+    fixed_speed_option,
+    fixed_types_option,
+    json_option,
+    times_option,
+)
+
+#: the programs that write what the readers read, by ``Snapshot.format``
+PROGRAMS = {"openfoam": "OpenFOAM", "lammps": "LAMMPS", "liggghts": "LIGGGHTS", "mercury": "MercuryDPM",
+            "vtk": "a VTK writer (LIGGGHTS dump custom/vtk, ParaView, ...)"}
 
 
 def _fmt_times(times: list[float]) -> str:
@@ -22,13 +33,14 @@ def _fmt_times(times: list[float]) -> str:
 
 
 def gather(path: Path, time: str = "latest", cloud: str | None = None, check_forces: bool = False,
-           nsub: int | None = None) -> dict[str, Any]:
-    """The facts ``demcg info`` prints, as a JSON-serialisable dict."""
+           nsub: int | None = None, reader_options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The facts ``demcg info`` prints, as a JSON-serialisable dict (``program``: who wrote the data, from
+    the snapshots' ``format``; ``fixed`` per time: the particles marked fixed)."""
     from ..readers import _module, detect_format, select_times
 
     fmt = detect_format(path)
     mod = _module(fmt)
-    opts: dict[str, Any] = {}
+    opts: dict[str, Any] = dict(reader_options or {})
     if fmt == "openfoam":
         opts["cloud"] = cloud
     elif cloud is not None or nsub is not None:
@@ -46,12 +58,14 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
         s = snap.summary()
         row = {"time": s["time"], "particles": s["particles"], "pair_contacts": s["pair_contacts"],
                "wall_contacts": s["wall_contacts"], "diameter_min": s["diameter_min"],
-               "diameter_max": s["diameter_max"]}
+               "diameter_max": s["diameter_max"], "fixed": int(snap.particles.fixed.sum()),
+               "fixed_by": snap.metadata.get("fixed_by")}
         if "nSub" in snap.metadata:
             row["nsub"] = snap.metadata["nSub"]
             row["nsub_source"] = snap.metadata.get("nSub_source")
         per_time.append(row)
-        info.update({"bounds": s["bounds"], "periodic": s["periodic"], "dim": s["dim"],
+        info.update({"program": snap.format, "unit_system": snap.metadata.get("unit_system", "si"),
+                     "bounds": s["bounds"], "periodic": s["periodic"], "dim": s["dim"],
                      "empty_axis": snap.empty_axis, "walls": list(snap.wall_names)})
     info["selected"] = per_time
     if check_forces:
@@ -79,6 +93,9 @@ def _print(info: dict[str, Any]) -> None:
     head = Table(show_header=False, box=None)
     head.add_row("path", info["path"])
     head.add_row("format", info["format"] + (f" (cloud {info['cloud']})" if "cloud" in info else ""))
+    if "program" in info:
+        head.add_row("written by", PROGRAMS.get(info["program"], info["program"]))
+        head.add_row("unit system", info["unit_system"])
     head.add_row("output times", _fmt_times(info["times"]))
     if "bounds" in info:
         lo, hi = info["bounds"]
@@ -90,6 +107,9 @@ def _print(info: dict[str, Any]) -> None:
         head.add_row("dimension", dim)
         if info.get("walls"):
             head.add_row("walls", ", ".join(info["walls"]))
+    fixed = [r for r in info["selected"] if r["fixed"]]
+    if fixed:
+        head.add_row("fixed particles", f"{fixed[-1]['fixed']} ({fixed[-1]['fixed_by']})")
     con.print(head)
     tab = Table(title="selected times")
     for col in ("time [s]", "particles", "pair contacts", "wall contacts", "d min [m]", "d max [m]", "nSub"):
@@ -118,10 +138,15 @@ def info(
     check_forces: bool = typer.Option(False, "--check-forces",
                                       help="OpenFOAM: compare the recovered contact forces with the stored f."),
     nsub: int | None = typer.Option(None, "--nsub", help="OpenFOAM: collision sub-cycles (default: from the log)."),
+    fixed_types: str | None = fixed_types_option(),
+    fixed_group: str | None = fixed_group_option(),
+    fixed_max_speed: float | None = fixed_speed_option(),
     as_json: bool = json_option(),
 ) -> None:
-    """Show what a DEM output holds: format, times, counts, diameters, domain, periodicity, 2-D/3-D."""
-    data = gather(path, times, cloud, check_forces, nsub)
+    """Show what a DEM output holds: format, the program that wrote it, times, counts, diameters, domain,
+    periodicity, 2-D/3-D, unit system, fixed particles."""
+    data = gather(path, times, cloud, check_forces, nsub, fixed_reader_options(path, fixed_types, fixed_group,
+                                                                                fixed_max_speed))
     if as_json:
         typer.echo(json.dumps(data, indent=2))
     else:

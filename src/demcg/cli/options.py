@@ -5,10 +5,12 @@ from __future__ import annotations
 import functools
 import inspect
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
 
+from ..errors import ParameterError
 from ..writers.atomic import allow_overwrite
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -92,3 +94,58 @@ def quiet_option() -> Any:
 
 def json_option() -> Any:
     return typer.Option(False, "--json", help=JSON_HELP)
+
+
+# ------------------------------------------------------------------------------------------ fixed particles
+FIXED_TYPES_HELP = ("Fixed particles (a boundary, for --exclude-fixed): these atom types, e.g. 2 or 2,3 (LAMMPS/"
+                    "LIGGGHTS dumps, particle VTK files; MercuryDPM: species, instead of the .restart's invMass 0).")
+FIXED_GROUP_HELP = ("Fixed particles: this group of the LAMMPS/LIGGGHTS log or input script (defined by atom type or "
+                    "id), e.g. base.")
+FIXED_SPEED_HELP = ("Fixed particles: those whose speed is at most this, in the run's units (0: the particles no fix "
+                    "integrates, e.g. a frozen base; LAMMPS/LIGGGHTS dumps, particle VTK files).")
+
+
+def fixed_types_option() -> Any:
+    return typer.Option(None, "--fixed-types", help=FIXED_TYPES_HELP)
+
+
+def fixed_group_option() -> Any:
+    return typer.Option(None, "--fixed-group", help=FIXED_GROUP_HELP)
+
+
+def fixed_speed_option() -> Any:
+    return typer.Option(None, "--fixed-max-speed", help=FIXED_SPEED_HELP)
+
+
+def fixed_reader_options(case: Path, types: str | None, group: str | None, speed: float | None) -> dict[str, Any]:
+    """The reader options of ``--fixed-types/--fixed-group/--fixed-max-speed`` for the format of ``case``
+    (see :mod:`demcg.readers.fixed`); an option the format cannot use is refused, in its words."""
+    given = [name for name, v in (("--fixed-types", types), ("--fixed-group", group), ("--fixed-max-speed", speed))
+             if v is not None]
+    if not given:
+        return {}
+    if len(given) > 1:
+        raise ParameterError(f"give one of --fixed-types, --fixed-group, --fixed-max-speed (not {' and '.join(given)})")
+    from ..readers import detect_format
+
+    fmt = detect_format(case)
+    if fmt == "openfoam":
+        raise ParameterError(f"{given[0]} does not apply: OpenFOAM clouds have no fixed particles")
+    if fmt == "mercury" and types is None:
+        raise ParameterError(f"{given[0]} does not apply to MercuryDPM runs: their fixed particles are those of "
+                             "invMass 0 in the .restart file, or the species --fixed-types names")
+    if fmt == "vtkfile" and group is not None:
+        raise ParameterError("--fixed-group applies to LAMMPS/LIGGGHTS dumps (the groups of their input script); "
+                             "for particle VTK files use --fixed-types or --fixed-max-speed")
+    if types is not None:
+        try:
+            values = [int(t) for t in types.split(",") if t.strip()]
+        except ValueError:
+            raise ParameterError(f"--fixed-types must be integers separated by commas (e.g. 2 or 2,3), got "
+                                 f"{types!r}") from None
+        if not values:
+            raise ParameterError("--fixed-types is empty")
+        return {"fixed_species" if fmt == "mercury" else "fixed_types": values}
+    if group is not None:
+        return {"fixed_group": group}
+    return {"fixed_max_speed": speed}

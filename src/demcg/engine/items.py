@@ -153,8 +153,13 @@ def prepare_items(snap: Snapshot, contacts: str = "line", exclude_fixed: bool = 
         dropped and contacts between a fixed and a free particle become boundary contacts (as
         MercuryCG): their stress is integrated from the contact point to the free particle and added to
         ``wall_stress``, and the force on the free particle is added to ``wall_force``; wall contacts
-        of fixed particles are dropped.
+        of fixed particles are dropped. A snapshot with particles but no fixed one is refused
+        (:func:`demcg.readers.fixed.check_fixed_identified`): it would exclude nothing.
     """
+    if exclude_fixed:
+        from ..readers.fixed import check_fixed_identified
+
+        check_fixed_identified(snap)
     p = snap.particles
     c = snap.contacts
     w = snap.walls

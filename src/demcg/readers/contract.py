@@ -9,13 +9,15 @@ functions): :func:`demcg.readers.detect_format` asks each reader's ``guess_can_o
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+import difflib
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
+from ..errors import ParameterError
 from ..snapshot import Snapshot
 
-__all__ = ["Reader"]
+__all__ = ["Reader", "check_options"]
 
 
 @runtime_checkable
@@ -41,3 +43,15 @@ class Reader(Protocol):
     def read_series(self, path: Path, times: Sequence[float], **options: Any) -> Iterator[Snapshot]:
         """One snapshot per time of ``times`` (each one of :meth:`list_times`), in that order, one in memory at a time."""
         ...
+
+
+def check_options(reader: str, options: Mapping[str, Any], accepted: Iterable[str]) -> None:
+    """Refuse the ``options`` that ``reader`` (its name in words, e.g. "LAMMPS/LIGGGHTS") does not take:
+    one :class:`ParameterError` naming them, a close spelling, and the options it takes."""
+    known = sorted(accepted)
+    unknown = sorted(k for k in options if k not in known)
+    if not unknown:
+        return
+    hints = [f"{k} (did you mean {m[0]}?)" if (m := difflib.get_close_matches(k, known, n=1)) else k for k in unknown]
+    raise ParameterError(f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(hints)} for the {reader} "
+                         f"reader; it takes: {', '.join(known) or 'none'}")

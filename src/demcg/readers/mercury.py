@@ -14,13 +14,23 @@ Conventions (shared/docs/mercury-format.md, matched to MercuryCG's reading):
 * ``.restart``: domain, species densities, periodic boundaries, gravity, time step, and which particles
   are fixed (``invMass 0``), matched by index.
 
-Units are those of the simulation (often dimensionless: d = m = g = 1); ``metadata["units"]`` says so.
+Units are those of the simulation, which MercuryDPM does not write down: ``metadata["unit_system"]`` is
+``"si"`` when the restart's gravity has the magnitude of the Earth's (9.7 to 9.9, as in MercuryDPM's SI
+demos), else ``"dimensionless"`` (the usual d = m = g = 1 set-up); ``unit_system=`` says it instead.
+
+Fixed particles are those of zero inverse mass (``invMass 0``) in the ``.restart`` file (a rough base), or
+those of the species ``fixed_species=``.
 
 Options
 -------
 density: float or dict species -> density, used when there is no ``.restart`` (mass = rho 4/3 pi a^3).
-fixed_species: iterable of int, species marked fixed when the restart cannot tell (or to override it).
+fixed_species: int or list of ints, species marked fixed when the restart cannot tell (or to override it).
 periodic: three bools, when there is no ``.restart``.
+contacts: ``False`` to ignore the ``.fstat`` file.
+unit_system: the run's unit system (``"si"``, ``"dimensionless"``, ...; see
+:data:`demcg.fields.vocab.UNIT_SYSTEMS`).
+
+Any other option is refused (:data:`OPTIONS`).
 """
 
 from __future__ import annotations
@@ -35,12 +45,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError, ParameterError
+from ..fields.vocab import UNIT_SYSTEMS
 from ..snapshot import Contacts, Particles, Snapshot, Walls
+from .contract import check_options
+from .fixed import as_type_list
 from .text import head_lines, open_text, parse_rows
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "Restart", "read_restart"]
+__all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "Restart", "read_restart", "OPTIONS"]
+
+#: the options this reader takes (see the module docstring); any other is refused
+OPTIONS = ("density", "fixed_species", "periodic", "contacts", "unit_system")
 
 _EXTS = (".data", ".fstat", ".restart")
 
@@ -376,12 +392,14 @@ def _fstat_block(path: Path, t: float) -> _Block | None:
 # ----------------------------------------------------------------------------------------- API
 def list_times(path: Path, **options: Any) -> list[float]:
     """Times of the ``.data`` blocks (simulation units)."""
+    check_options("MercuryDPM", options, OPTIONS)
     f = _files(Path(path))
     return [b.time for b in _data_blocks(f.data, None, parse=False)]
 
 
 def read_series(path: Path, times: Sequence[float], **options: Any) -> Iterator[Snapshot]:
     """One :class:`Snapshot` per requested time, from the matching ``.data`` and ``.fstat`` blocks."""
+    check_options("MercuryDPM", options, OPTIONS)
     f = _files(Path(path))
     rs = read_restart(f.restart) if f.restart is not None else None
     want = set(float(t) for t in times)
@@ -416,14 +434,18 @@ def _build(f: _Files, rs: Restart | None, b: _Block, opts: dict[str, Any]) -> Sn
     rho = _densities(species, f, rs, opts)
     vol = (4.0 / 3.0 * np.pi * rad**3) if dim == 3 else (np.pi * rad**2)  # MercuryDPM 2-D: disc area
     mass = rho * vol
-    fixed = _fixed(species, rs, use_restart, opts, notes)
+    fixed, fixed_by = _fixed(species, rs, use_restart, opts, notes)
     periodic = _periodic(rs, opts, notes)
     particles = Particles(np.arange(n, dtype=np.int64), pos, vel, om, 2.0 * rad, mass, rho, fixed)
 
     contacts = Contacts.empty()
     walls = Walls.empty()
-    meta: dict[str, Any] = {"units": "as in the simulation (MercuryDPM; often dimensionless d = m = g = 1)",
-                            "species": species}
+    system = _unit_system(rs, opts)
+    meta: dict[str, Any] = {"unit_system": system, "species": species,
+                            "units": "SI (the restart's gravity is the Earth's)" if system == "si" and
+                            opts.get("unit_system") is None else f"{system} (MercuryDPM writes no units)"}
+    if fixed_by is not None:
+        meta["fixed_by"] = fixed_by
     if f.fstat is not None and opts.get("contacts") is not False:
         fb = _fstat_block(f.fstat, b.time)
         if fb is None:
@@ -495,18 +517,30 @@ def _densities(species: NDArray[np.int64], f: _Files, rs: Restart | None, opts: 
 
 
 def _fixed(species: NDArray[np.int64], rs: Restart | None, use_restart: bool, opts: dict[str, Any],
-           notes: list[str]) -> NDArray[np.bool_]:
-    """Fixed particles: of the species ``fixed_species=``, else those of zero inverse mass in the restart."""
+           notes: list[str]) -> tuple[NDArray[np.bool_], str | None]:
+    """Fixed particles: of the species ``fixed_species=``, else those of zero inverse mass in the restart;
+    and how they were found (``None``: none identified)."""
     fixed = np.zeros(species.shape[0], bool)
     if opts.get("fixed_species") is not None:
-        fs = opts["fixed_species"]
-        fs = [fs] if isinstance(fs, int | np.integer) else list(fs)
-        fixed = np.isin(species, np.asarray(fs, np.int64))
-    elif use_restart and rs is not None:
+        fs = as_type_list(opts["fixed_species"], "fixed_species")
+        return np.isin(species, np.asarray(fs, np.int64)), f"species {', '.join(str(k) for k in fs)}"
+    if use_restart and rs is not None:
         fixed = rs.inv_mass == 0
-    else:
-        notes.append("fixed particles unknown (no matching .restart): none marked fixed")
-    return fixed
+        return fixed, (f"invMass 0 in {rs.path.name}" if fixed.any() else None)
+    notes.append("fixed particles unknown (no matching .restart): none marked fixed")
+    return fixed, None
+
+
+def _unit_system(rs: Restart | None, opts: dict[str, Any]) -> str:
+    """``unit_system=``, else "si" if the restart's gravity has the Earth's magnitude, else "dimensionless"."""
+    given = opts.get("unit_system")
+    if given is not None:
+        if given not in UNIT_SYSTEMS:
+            raise ParameterError(f"unknown unit system {given!r}; known: {', '.join(UNIT_SYSTEMS)}")
+        return str(given)
+    if rs is not None and rs.gravity is not None and 9.7 <= float(np.linalg.norm(rs.gravity)) <= 9.9:
+        return "si"
+    return "dimensionless"
 
 
 def _periodic(rs: Restart | None, opts: dict[str, Any], notes: list[str]) -> tuple[bool, bool, bool]:

@@ -34,6 +34,8 @@ class Script:
     gravity: FloatArray | None = None
     program: str | None = None
     boundary: tuple[str, str, str] | None = None
+    #: ``group NAME style args...`` commands: NAME -> the [style, args...] of each (they add up)
+    groups: dict[str, list[list[str]]] = field(default_factory=dict)
 
 
 def script_candidates(folder: Path) -> list[Path]:
@@ -100,6 +102,8 @@ def _command(sc: Script, w: list[str], dts: list[float]) -> None:
             g = float(w[4]) * vec / np.linalg.norm(vec) if np.linalg.norm(vec) > 0 else None
             if g is not None and np.all(np.isfinite(g)):
                 sc.gravity = g
+    elif w[0] == "group" and len(w) >= 3:
+        sc.groups.setdefault(w[1], []).append(w[2:])
     elif w[0] == "boundary" and len(w) >= 4:
         sc.boundary = (w[1], w[2], w[3])
     elif w[0] == "pair_style" and len(w) >= 2 and sc.pair_style is None:

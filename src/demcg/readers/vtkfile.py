@@ -10,8 +10,11 @@ number itself, noted in ``metadata["time_unit"]``); without ``dt=``, the ``times
 log or input script in the folder or its parent is used (and its ``boundary`` gives the periodicity). A ``.pvd`` gives the times of its data sets.
 The domain comes from ``bounds=`` (2x3), else from a LIGGGHTS ``*_boundingBox_<step>.vtk`` file next to
 the data, else from the particles' extent; ``periodic=`` (3 bools, default none) marks periodic axes,
-along which the positions are wrapped into the box. ``fixed_types=`` marks particles of those types fixed.
-LIGGGHTS writes positions in single precision (about 1e-5 m here).
+along which the positions are wrapped into the box. ``fixed_types=`` marks particles of those types fixed,
+``fixed_max_speed=`` those whose speed is at most this (see :mod:`demcg.readers.fixed`; one of the two).
+The unit system is SI unless ``unit_system=`` says otherwise (``metadata["unit_system"]``).
+LIGGGHTS writes positions in single precision (about 1e-5 m here). Any other option is refused
+(:data:`OPTIONS`).
 """
 
 from __future__ import annotations
@@ -29,12 +32,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError, ParameterError
+from ..fields.vocab import UNIT_SYSTEMS
 from ..snapshot import Particles, Snapshot
+from .contract import check_options
+from .fixed import fixed_mask
 from .script import Script, parse_script, script_candidates
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "ARRAY_NAMES"]
+__all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "ARRAY_NAMES", "OPTIONS"]
+
+#: the options this reader takes (see the module docstring); any other is refused
+OPTIONS = ("dt", "arrays", "fixed_types", "fixed_max_speed", "gravity", "diameter", "density", "bounds", "periodic",
+           "unit_system")
 
 EXTS = (".vtk", ".vtp", ".vtu")
 #: accepted array names per quantity (first found wins)
@@ -315,11 +325,16 @@ def _xml_or_legacy_time(f: Path) -> float | None:
 
 def list_times(path: Path, **options: Any) -> list[float]:
     """Times of the files of the series (see the module docstring)."""
+    check_options("particle VTK", options, OPTIONS)
     return [it.time for it in _items(Path(path), options)]
 
 
 def read_series(path: Path, times: Sequence[float], **options: Any) -> Iterator[Snapshot]:
     """One :class:`Snapshot` per requested time (particles only)."""
+    check_options("particle VTK", options, OPTIONS)
+    system = options.get("unit_system", "si")
+    if system not in UNIT_SYSTEMS:
+        raise ParameterError(f"unknown unit system {system!r}; known: {', '.join(UNIT_SYSTEMS)}")
     items = _items(Path(path), options)
     for t in times:
         cand = [it for it in items if abs(it.time - t) <= 1e-9 * max(abs(t), abs(it.time), 1e-300) or it.time == t]
@@ -371,9 +386,9 @@ def _build(it: _Item, opts: dict[str, Any], items: list[_Item]) -> Snapshot:
     pos = np.asarray(mesh.points, dtype=np.float64).reshape(n, 3).copy()
     notes: list[str] = []
     diam, mass, rho = _size_and_mass(mesh, opts, f)
-    vel = _array(mesh, "velocity", opts, f, 3)
-    if vel is None:
-        vel = np.zeros((n, 3))
+    vel_read = _array(mesh, "velocity", opts, f, 3)
+    vel = np.zeros((n, 3)) if vel_read is None else vel_read
+    if vel_read is None:
         notes.append("no velocity array: v = 0")
     om = _array(mesh, "angular_velocity", opts, f, 3)
     if om is None:
@@ -382,13 +397,10 @@ def _build(it: _Item, opts: dict[str, Any], items: list[_Item]) -> Snapshot:
     idf = _array(mesh, "id", opts, f, 1)
     ids = idf.astype(np.int64) if idf is not None else np.arange(n, dtype=np.int64)
     typ = _array(mesh, "type", opts, f, 1)
-    fixed = np.zeros(n, bool)
-    if opts.get("fixed_types") is not None:
-        if typ is None:
-            raise InputError(f, "fixed_types given but the file has no type array")
-        ft = opts["fixed_types"]
-        ft = [ft] if isinstance(ft, int | np.integer) else list(ft)
-        fixed = np.isin(typ.astype(np.int64), np.asarray(ft, np.int64))
+    if opts.get("fixed_types") is not None and typ is None:
+        raise InputError(f, "fixed_types given but the file has no type array")
+    fixed, fixed_by = fixed_mask(opts, n, types=None if typ is None else typ.astype(np.int64), velocity=vel_read,
+                                 allowed=("fixed_types", "fixed_max_speed"))
     bounds = _domain(f, pos, diam, opts, notes)
     periodic = _periodic(f, opts)
     L = bounds[1] - bounds[0]
@@ -399,6 +411,9 @@ def _build(it: _Item, opts: dict[str, Any], items: list[_Item]) -> Snapshot:
     particles = Particles(ids[order], pos[order], vel[order], om[order], diam[order], mass[order], rho[order],
                           fixed[order])
     meta = _meta(it, mesh, typ, order, opts, notes)
+    meta["unit_system"] = opts.get("unit_system", "si")
+    if fixed_by is not None:
+        meta["fixed_by"] = fixed_by
     snap = Snapshot(time=float(it.time), particles=particles, bounds=bounds, periodic=periodic,
                     gravity=None if opts.get("gravity") is None else np.asarray(opts["gravity"], float).reshape(3),
                     source=str(f), format="vtk", metadata=meta)

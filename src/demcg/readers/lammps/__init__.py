@@ -28,8 +28,10 @@ dt: float
 contacts, walls:
     Contact / wall ``dump local`` file(s): a path, a glob or a list; ``False`` to ignore them. Default:
     found by name in the particle dump's folder (same time step number).
-fixed_types: iterable of int
-    Atom types marked ``particles.fixed`` (e.g. ``[2]`` for a frozen base).
+fixed_types, fixed_group, fixed_max_speed:
+    Which particles are fixed (``particles.fixed``, e.g. a frozen base; at most one of the three): atom types
+    (``[2]``), a group of the log / input script (``"base"``, defined by ``group base type 2`` or by ids),
+    or the particles whose speed is at most this (``0``: never integrated). See :mod:`demcg.readers.fixed`.
 columns, contact_columns, wall_columns: dict
     Map our names to the file's column names (see ``PARTICLE_NAMES``, ``PAIR_NAMES``, ``WALL_NAMES``).
 input: path
@@ -38,6 +40,10 @@ gravity: 3 floats
     Overrides the gravity found in the log/input [m/s^2].
 density: float
     Material density [kg/m^3] when the dump has neither mass nor density.
+diameter: float
+    Particle diameter [m] when the dump has neither radius nor diameter.
+
+Any other option is refused (:data:`OPTIONS` lists them).
 
 Layout
 ------
@@ -55,6 +61,7 @@ from typing import Any
 
 from ...errors import InputError
 from ...snapshot import Snapshot
+from ..contract import check_options
 from .build import build
 from .columns import PAIR_NAMES, PARTICLE_NAMES, WALL_NAMES
 from .dump import DumpBlock, read_blocks
@@ -62,7 +69,11 @@ from .local import LocalIndex
 from .series import nearest, particle_files, scan
 
 __all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "read_blocks", "DumpBlock",
-           "PARTICLE_NAMES", "PAIR_NAMES", "WALL_NAMES"]
+           "PARTICLE_NAMES", "PAIR_NAMES", "WALL_NAMES", "OPTIONS"]
+
+#: the options this reader takes (see the module docstring); any other is refused
+OPTIONS = ("dt", "contacts", "walls", "fixed_types", "fixed_group", "fixed_max_speed", "columns", "contact_columns",
+           "wall_columns", "input", "gravity", "density", "diameter")
 
 
 def guess_can_open(path: Path) -> bool:
@@ -80,11 +91,13 @@ detect = guess_can_open
 
 def list_times(path: Path, **options: Any) -> list[float]:
     """Snapshot times [s] (time step x dt; the bare step number when dt is unknown)."""
+    check_options("LAMMPS/LIGGGHTS", options, OPTIONS)
     return scan(Path(path), options).times
 
 
 def read_series(path: Path, times: Sequence[float], **options: Any) -> Iterator[Snapshot]:
     """Yield one :class:`Snapshot` per requested time (see the module docstring for the options)."""
+    check_options("LAMMPS/LIGGGHTS", options, OPTIONS)
     ser = scan(Path(path), options)
     cache: LocalIndex | None = None
     for t in times:

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from ...errors import InputError
 from ...snapshot import Contacts, Particles, Snapshot, Walls, minimum_image
+from ..fixed import fixed_mask
 from ..script import Script
 from .columns import PARTICLE_NAMES, local_schema, wall_fix_columns
 from .dump import DumpBlock
@@ -37,13 +38,15 @@ def build(block: DumpBlock, ser: DumpSeries, loc: LocalIndex, opts: dict[str, An
     pos = _positions(c)
     diam, mass, rho = _size_and_mass(c, opts)
     vel, om = _motion(c, mass, diam, notes)
-    types, fixed = _types_and_fixed(c, opts)
+    types, fixed, fixed_by = _types_and_fixed(c, ids, vel, ser, opts)
     # sort rows by id so that indices are stable across snapshots
     order = _id_order(ids, block)
     rows = _IdRows(ids[order], block)
     particles = Particles(rows.ids, pos[order], vel[order], om[order], diam[order], mass[order], rho[order],
                           fixed[order])
     meta = _time_meta(block, ser, types[order], notes)
+    if fixed_by is not None:
+        meta["fixed_by"] = fixed_by
     per_atom_walls = _per_atom_meta(c, order, ser.script, meta)
     lo, hi, periodic = block.lo, block.hi, block.periodic
 
@@ -191,18 +194,16 @@ def _motion(c: _Columns, mass: FloatArray, diam: FloatArray, notes: list[str]) -
     return vel, om
 
 
-def _types_and_fixed(c: _Columns, opts: dict[str, Any]) -> tuple[IntArray, NDArray[np.bool_]]:
-    """Atom types (1 if absent) and the fixed flags of ``fixed_types=``."""
+def _types_and_fixed(c: _Columns, ids: IntArray, vel: FloatArray, ser: DumpSeries, opts: dict[str, Any]
+                     ) -> tuple[IntArray, NDArray[np.bool_], str | None]:
+    """Atom types (1 if absent), the fixed flags of ``fixed_types=`` / ``fixed_group=`` / ``fixed_max_speed=``
+    and how they were found (see :mod:`demcg.readers.fixed`)."""
     n = c.block.n
     types = c.col("type").astype(np.int64) if "type" in c else np.ones(n, np.int64)
-    fixed = np.zeros(n, bool)
-    if opts.get("fixed_types") is not None:
-        ft = opts["fixed_types"]
-        ft = [ft] if isinstance(ft, int | np.integer) else list(ft)
-        if "type" not in c:
-            raise c.missing("the atom type (needed by fixed_types)")
-        fixed = np.isin(types, np.asarray(ft, np.int64))
-    return types, fixed
+    has_v = all(a in c for a in ("vx", "vy", "vz"))
+    fixed, how = fixed_mask(opts, n, types=types if "type" in c else None, ids=ids, velocity=vel if has_v else None,
+                            groups=ser.script.groups)
+    return types, fixed, how
 
 
 def _id_order(ids: IntArray, block: DumpBlock) -> IntArray:

@@ -6,7 +6,8 @@ collision records (tangential overlaps, wall contact vectors), the written state
 coefficients, after undoing the last half kick of the velocities (see :mod:`.forces`).
 
 Options of :func:`list_times` / :func:`read_series`: ``cloud`` (default ``kinematicCloud``) and
-``nsub`` (collision sub-cycles of the written step; default from the solver log, else fitted).
+``nsub`` (collision sub-cycles of the written step; default from the solver log, else fitted); any other
+is refused (:data:`OPTIONS`). Kinematic clouds have no fixed parcels; the unit system is SI.
 """
 
 from __future__ import annotations
@@ -16,13 +17,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ...errors import ParameterError
 from ...snapshot import Snapshot
+from ..contract import check_options
 from .case import FoamCase, find_root
 from .cloud import force_check, read_raw, recover, to_snapshot
 
 __all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "read_time", "demo_case", "force_check", "check_forces",
-           "FoamCase", "read_raw", "recover"]
+           "FoamCase", "read_raw", "recover", "OPTIONS"]
 
 
 def detect(path: Path) -> bool:
@@ -63,10 +64,12 @@ def looks_like_case(p: Path) -> bool:
     return (p / "constant" / "polyMesh").is_dir() or _has_time_with_lagrangian(p)
 
 
+#: the options this reader takes (see the module docstring); any other is refused
+OPTIONS = ("cloud", "nsub")
+
+
 def _check_opts(options: dict[str, Any]) -> None:
-    unknown = set(options) - {"cloud", "nsub"}
-    if unknown:
-        raise ParameterError(f"unknown option(s) for the OpenFOAM reader: {', '.join(sorted(unknown))}")
+    check_options("OpenFOAM", options, OPTIONS)
 
 
 def list_times(path: Path, cloud: str | None = None, **options: Any) -> list[float]:

@@ -494,7 +494,7 @@ def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None) -> Snapsh
     period = bounds[1] - bounds[0]
     m = raw.mass
     meta: dict[str, Any] = {"cloud": case.cloud, "time_name": e.name, "time_value": case.exact_time(e),
-                            "decomposed": case.decomposed,
+                            "unit_system": "si", "decomposed": case.decomposed,
                             "deltaT": case.delta_t(e), "n_pair_records": int(raw.pair_owner.size)}
     npairs = raw.pair_owner.size + raw.wall_owner.size
     if npairs:
