@@ -54,7 +54,7 @@ def test_errors(tmp_path: Path) -> None:
         read_list(_write(tmp_path, "3\n(\n(1 2 3)\n(4 5 6)\n)"), 3)
     with pytest.raises(InputError, match="not closed|malformed|announces"):
         read_list(_write(tmp_path, "2\n(\n(1 2 3)\n(4 5 x)\n)"), 3)
-    with pytest.raises(InputError, match="list of lists"):
+    with pytest.raises(InputError, match=r"f:14: entry 1: the sub-list announces 2 numbers but holds 1"):
         read_field_field(_write(tmp_path, "2\n(\n1(3)\n2(4)\n)", "labelFieldField"), 1)
     with pytest.raises(InputError, match="missing"):
         read_list(tmp_path / "nope", 3)

@@ -55,6 +55,8 @@ class RawCloud:
     wall_prel: FloatArray
     wall_xi: FloatArray
     nbytes: int = 0
+    #: optional cloud files that are absent (``angularMomentum``: omega = 0, allowed without collision records)
+    missing: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -107,7 +109,7 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
         return {"x": z3, "n": 0, "orig_id": zi, "orig_proc": zi, "d": np.zeros(0), "rho": np.zeros(0),
                 "n_particle": np.zeros(0), "U": z3, "L": z3, "f": z3, "torque": z3, "pair_counts": zi,
                 "pair_proc": zi, "pair_id": zi, "pair_xi": z3, "wall_counts": zi, "wall_prel": z3,
-                "wall_xi": z3, "nbytes": 0}
+                "wall_xi": z3, "nbytes": 0, "missing": ()}
     if (cdir / "positions").is_file():
         pos = _per_parcel(cdir, "positions", 4, None, True, counter)
         assert pos is not None
@@ -198,7 +200,22 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
         out["wall_prel"] = np.zeros((0, 3))
         out["wall_xi"] = np.zeros((0, 3))
     out["nbytes"] = counter[0]
+    out["missing"] = _check_angular_momentum(cdir, L is None, out)
     return out
+
+
+def _check_angular_momentum(cdir: Path, missing: bool, out: dict[str, Any]) -> tuple[str, ...]:
+    """A cloud directory without ``angularMomentum``: refused when it holds collision records (their
+    tangential damping forces need the parcels' angular velocities, which would silently be zero);
+    without any record the angular velocities are zero (returns the missing name, for a note)."""
+    if not missing:
+        return ()
+    records = int(out["pair_counts"].sum() + out["wall_counts"].sum())
+    if records:
+        raise InputError(cdir / "angularMomentum", f"file is missing while the cloud has {records} collision "
+                                                   "records: the recovered contact forces need the parcels' angular "
+                                                   "velocities (tangential damping)")
+    return ("angularMomentum",)
 
 
 def _coordinates_to_positions(case: FoamCase, time_dir: Path, path: Path, co: FloatArray) -> FloatArray:
@@ -271,7 +288,7 @@ def read_raw(case: FoamCase, e: TimeEntry) -> RawCloud:
     return RawCloud(source, orig_id, orig_proc, x, cat("d"), cat("rho"), cat("n_particle"), cat("U"), cat("L"),
                     f, tq, pair_owner.astype(np.int64), pair_other, cat("pair_xi"),
                     np.repeat(np.arange(n), cat("wall_counts")).astype(np.int64), cat("wall_prel"),
-                    cat("wall_xi"), nbytes)
+                    cat("wall_xi"), nbytes, tuple(sorted({m for _, p in parts for m in p["missing"]})))
 
 
 # ---------------------------------------------------------------------------- walls
@@ -525,6 +542,8 @@ def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None) -> Snapsh
         contacts, walls = Contacts.empty(), Walls.empty()
         if case.nsub_from_log(e) is not None:
             meta["nSub"] = case.nsub_from_log(e)
+    if "angularMomentum" in raw.missing:
+        meta["notes"] = ["no angularMomentum file (and no collision records): angular velocities = 0"]
     om = raw.L / np.where(m > 0, 0.1 * m * raw.d**2, 1.0)[:, None]
     particles = Particles(raw.ids, raw.x, raw.U, om, raw.d, m, raw.rho, np.zeros(raw.n, bool))
     snap = Snapshot(time=e.value, particles=particles, contacts=contacts, walls=walls,

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
+from .nesting import check_field_field, check_flat
 
 __all__ = [
     "FoamListFile",
@@ -222,6 +223,7 @@ def parse_list_body(f: FoamListFile, width: int) -> NDArray[np.float64]:
     arr = _numbers(f, _STRIP)
     if not np.all(np.isfinite(arr)):
         raise _nonfinite(f)
+    check_flat(f.path, f.body, f.body_line, width, None)  # parentheses and numbers of every entry
     if f.uniform:
         if arr.size != width:
             raise InputError(f.path, f"uniform list value has {arr.size} numbers, expected {width}")
@@ -310,6 +312,7 @@ def parse_field_field_body(f: FoamListFile, width: int) -> tuple[NDArray[np.int6
     # 'nan' marks a uniform sub-list 'k{v}'; any other nan or inf is bad data
     if np.isinf(tok).any() or int(np.isnan(tok).sum()) != f.body.count(b"{"):
         raise _nonfinite(f)
+    check_field_field(f.path, f.body, f.body_line, width)  # parentheses and the count of every sub-list
     if f.uniform:  # N{k(...)}: one sub-list repeated
         counts1, vals1, err = _walk(tok, 1, width)
         if err:

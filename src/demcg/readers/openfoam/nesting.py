@@ -1,0 +1,252 @@
+"""The structure of an ASCII OpenFOAM list body: balanced parentheses and the count of every entry.
+
+:mod:`.lists` converts all the numbers of a list in one call and recovers the nesting from the token counts,
+which cannot see a parenthesis that is missing or moved while the number of numbers still adds up
+(``2((a b c) (d e f)`` with the closing one lost, ``(a b c`` with its ``)`` on the next line,
+``(x y z w) celli`` then ``(x y) celli``). These walks check the structure byte by byte (compiled; about
+5 ns per byte, 15-20 % of the time the list's numbers take) and name the line of the first entry that is
+not what the list's type says:
+
+* flat lists (:func:`check_flat`): each entry a number (scalars, labels), ``(x y z)`` (vectors),
+  ``(x y z) celli`` (``positions``) or ``(b0 b1 b2 b3) celli tetFacei tetPti`` (``coordinates``);
+* lists of lists (:func:`check_field_field`): each entry ``k(e1 ... ek)`` or ``k{e}``, with exactly ``k``
+  entries of one number (labels) or one ``(x y z)`` vector.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ...errors import InputError
+
+__all__ = ["check_flat", "check_field_field", "FLAT_SHAPES"]
+
+#: numbers inside the parentheses and after them, per entry, of a flat list of ``width`` numbers per entry
+FLAT_SHAPES: dict[int, tuple[int, int]] = {1: (0, 1), 3: (3, 0), 4: (3, 1), 7: (4, 3)}
+
+_OPEN, _CLOSE, _LBRACE, _RBRACE = 40, 41, 123, 125
+# error codes of the walks
+_OK, _NO_OPEN, _UNCLOSED, _NESTED, _GROUP_COUNT, _ENTRY_SHORT, _STRAY, _BAD_COUNT, _SUB_COUNT, _NO_ITEM, \
+    _NO_BRACE = range(11)
+
+
+@numba.njit(cache=True)
+def _space(c: int) -> bool:
+    return c == 32 or (9 <= c <= 13)
+
+
+@numba.njit(cache=True)
+def _bracket(c: int) -> bool:
+    return c == _OPEN or c == _CLOSE or c == _LBRACE or c == _RBRACE
+
+
+@numba.njit(cache=True)
+def _skip(b: NDArray[np.uint8], i: int) -> int:
+    n = b.shape[0]
+    while i < n and _space(b[i]):
+        i += 1
+    return i
+
+
+@numba.njit(cache=True)
+def _word(b: NDArray[np.uint8], i: int) -> int:
+    n = b.shape[0]
+    while i < n and not _space(b[i]) and not _bracket(b[i]):
+        i += 1
+    return i
+
+
+@numba.njit(cache=True)
+def _group(b: NDArray[np.uint8], i: int) -> tuple[int, int, int]:
+    """The ``( w w ... )`` group at ``i`` (a '('): (error, position after it or of the error, words)."""
+    n = b.shape[0]
+    start = i
+    i += 1
+    cnt = 0
+    while True:
+        i = _skip(b, i)
+        if i >= n:
+            return _UNCLOSED, start, cnt
+        c = b[i]
+        if c == _CLOSE:
+            return _OK, i + 1, cnt
+        if _bracket(c):
+            return _NESTED, i, cnt
+        i = _word(b, i)
+        cnt += 1
+
+
+@numba.njit(cache=True)
+def _walk_flat(b: NDArray[np.uint8], inside: int, after: int) -> tuple[int, int, int, int]:
+    """Entries of ``inside`` numbers in parentheses (none: 0) then ``after`` bare numbers.
+
+    Returns (error, byte position, entry index, count found); error 0: the count of entries is the third.
+    """
+    n = b.shape[0]
+    i = 0
+    e = 0
+    while True:
+        i = _skip(b, i)
+        if i >= n:
+            return _OK, 0, e, 0
+        start = i
+        if inside > 0:
+            if b[i] != _OPEN:
+                return _NO_OPEN, i, e, 0
+            err, j, cnt = _group(b, i)
+            if err != _OK:
+                return err, j, e, cnt
+            if cnt != inside:
+                return _GROUP_COUNT, start, e, cnt
+            i = j
+        for t in range(after):
+            i = _skip(b, i)
+            if i >= n:
+                return _ENTRY_SHORT, start, e, t
+            if _bracket(b[i]):
+                return _STRAY, i, e, t
+            i = _word(b, i)
+        e += 1
+
+
+@numba.njit(cache=True)
+def _item(b: NDArray[np.uint8], i: int, width: int) -> tuple[int, int, int]:
+    """One entry of a sub-list at ``i``: a number (width 1) or a ``(x y z)`` vector; (error, next, count)."""
+    if width == 1:
+        if _bracket(b[i]):
+            return _STRAY, i, 0
+        return _OK, _word(b, i), 1
+    if b[i] != _OPEN:
+        return _NO_ITEM, i, 0
+    start = i
+    err, j, cnt = _group(b, i)
+    if err != _OK:
+        return err, j, cnt
+    if cnt != width:
+        return _GROUP_COUNT, start, cnt
+    return _OK, j, 1
+
+
+@numba.njit(cache=True)
+def _sublist(b: NDArray[np.uint8], i: int, width: int) -> tuple[int, int, int]:
+    """The ``( e1 ... )`` sub-list at ``i`` (a '('): (error, next or error position, entries)."""
+    n = b.shape[0]
+    start = i
+    i += 1
+    cnt = 0
+    while True:
+        i = _skip(b, i)
+        if i >= n:
+            return _UNCLOSED, start, cnt
+        if b[i] == _CLOSE:
+            return _OK, i + 1, cnt
+        err, j, c = _item(b, i, width)
+        if err == _GROUP_COUNT:
+            return err, j, c
+        if err != _OK:
+            return (_UNCLOSED, start, cnt) if err == _NO_ITEM or (width == 1 and b[i] == _OPEN) else (err, j, cnt)
+        i = j
+        cnt += 1
+
+
+@numba.njit(cache=True)
+def _walk_ff(b: NDArray[np.uint8], width: int) -> tuple[int, int, int, int, int]:
+    """Entries ``k(e1 .. ek)`` / ``k{e}``; returns (error, position, entry, announced k, found)."""
+    n = b.shape[0]
+    i = 0
+    e = 0
+    while True:
+        i = _skip(b, i)
+        if i >= n:
+            return _OK, 0, e, 0, 0
+        start = i
+        k = 0
+        j = i
+        while j < n and 48 <= b[j] <= 57:
+            k = k * 10 + (b[j] - 48)
+            j += 1
+        if j == i or (j < n and not _space(b[j]) and not _bracket(b[j])):
+            return _BAD_COUNT, i, e, 0, 0
+        i = _skip(b, j)
+        if i >= n:
+            return _NO_OPEN, start, e, k, 0
+        if b[i] == _LBRACE:
+            i = _skip(b, i + 1)
+            if i >= n:
+                return _NO_BRACE, start, e, k, 0
+            err, i, _ = _item(b, i, width)
+            if err != _OK:
+                return err, i, e, k, 0
+            i = _skip(b, i)
+            if i >= n or b[i] != _RBRACE:
+                return _NO_BRACE, start, e, k, 0
+            i += 1
+        elif b[i] == _OPEN:
+            err, j, cnt = _sublist(b, i, width)
+            if err != _OK:
+                return err, j, e, k, cnt
+            if cnt != k:
+                return _SUB_COUNT, start, e, k, cnt
+            i = j
+        else:
+            return _NO_OPEN, i, e, k, 0
+        e += 1
+
+
+def _line(body: bytes, first_line: int, pos: int) -> int:
+    return first_line + body.count(b"\n", 0, pos)
+
+
+def _show(body: bytes, pos: int) -> str:
+    if body[pos:pos + 1] in (b"(", b")", b"{", b"}"):
+        return repr(body[pos:pos + 1].decode())
+    tok = body[pos:pos + 20].split(b"\n")[0].split()
+    return repr(tok[0].decode("ascii", "replace")) if tok else "the end of the list"
+
+
+def check_flat(path: object, body: bytes, first_line: int, width: int, count: int | None) -> None:
+    """Check a flat list body (``width`` numbers per entry, see :data:`FLAT_SHAPES`); ``count``: the entries
+    announced (``None``: not checked here). Raises :class:`InputError` naming the line."""
+    if width not in FLAT_SHAPES:
+        return
+    inside, after = FLAT_SHAPES[width]
+    err, pos, entry, found = _walk_flat(np.frombuffer(body, np.uint8), inside, after)
+    shape = f"({' '.join(['n'] * inside)})" + "".join(" n" for _ in range(after)) if inside else "a number"
+    if err == _OK:
+        if count is not None and count >= 0 and entry != count:
+            raise InputError(str(path), f"list announces {count} entries but holds {entry} entries {shape}")
+        return
+    line = _line(body, first_line, pos)
+    reason = {
+        _NO_OPEN: f"entry {entry}: expected '(' (entries are {shape}), found {_show(body, pos)}",
+        _UNCLOSED: f"entry {entry}: '(' is not closed (entries are {shape})",
+        _NESTED: f"entry {entry}: unexpected {_show(body, pos)} inside its parentheses (a parenthesis missing or "
+                 f"moved? entries are {shape})",
+        _GROUP_COUNT: f"entry {entry}: its parentheses hold {found} numbers, expected {inside} (entries are {shape})",
+        _ENTRY_SHORT: f"entry {entry}: the list ends inside it (entries are {shape})",
+        _STRAY: f"entry {entry}: unexpected {_show(body, pos)} (entries are {shape}; a parenthesis missing or moved?)",
+    }.get(err, f"malformed list at entry {entry}")
+    raise InputError(str(path), reason, line)
+
+
+def check_field_field(path: object, body: bytes, first_line: int, width: int) -> None:
+    """Check the body of a list of lists (``k(...)`` / ``k{...}`` entries of numbers, ``width`` 1, or
+    ``(x y z)`` vectors, ``width`` 3); raises :class:`InputError` naming the line."""
+    err, pos, entry, k, found = _walk_ff(np.frombuffer(body, np.uint8), width)
+    if err == _OK:
+        return
+    item = "numbers" if width == 1 else "(x y z) vectors"
+    line = _line(body, first_line, pos)
+    reason = {
+        _BAD_COUNT: f"entry {entry}: expected the size of a sub-list 'k(...)', found {_show(body, pos)}",
+        _NO_OPEN: f"entry {entry}: expected '(' or '{{' after the size {k}, found {_show(body, pos)}",
+        _NO_BRACE: f"entry {entry}: the uniform sub-list '{k}{{...}}' is not closed with '}}'",
+        _UNCLOSED: f"entry {entry}: the sub-list '{k}(' is not closed: ')' is missing after {found} {item}",
+        _NESTED: f"entry {entry}: unexpected {_show(body, pos)} inside a vector (a parenthesis missing or moved?)",
+        _GROUP_COUNT: f"entry {entry}: a vector holds {found} numbers, expected 3 numbers (a parenthesis moved?)",
+        _STRAY: f"entry {entry}: unexpected {_show(body, pos)} in a sub-list of {item}",
+        _SUB_COUNT: f"entry {entry}: the sub-list announces {k} {item} but holds {found}",
+    }.get(err, f"malformed list of lists at entry {entry}")
+    raise InputError(str(path), reason, line)
