@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 from . import interrupt, parallel
 from .errors import ParameterError
 from .fields import Fields, check_names, check_sign
+from .meshes.reach import check_mesh_reach
 from .meshes.uniform import UniformGrid
 from .snapshot import Snapshot
 
@@ -37,7 +38,9 @@ def check_support_and_overlap(mesh: Any, snap: Snapshot, kernel: Any) -> None:
 
     * the kernel support is wider than a periodic length along an axis the mesh resolves (the engines
       add the images one period away, no further; :class:`~demcg.meshes.uniform.UniformGrid` needs half of it);
-    * no particle lies within the kernel support of the mesh's bounding box (non-periodic axes).
+    * no particle or contact lies within the kernel support of the mesh's bounding box (non-periodic axes),
+      or none is within the kernel's reach of its evaluation points (every field would be zero; see
+      :func:`demcg.meshes.reach.check_mesh_reach`).
 
     :class:`~demcg.meshes.uniform.UniformGrid` does the same checks itself; this covers every other mesh.
     """
@@ -53,25 +56,7 @@ def check_support_and_overlap(mesh: Any, snap: Snapshot, kernel: Any) -> None:
         if snap.periodic[k] and not avg[k] and c > float(snap.period[k]):
             raise ParameterError(f"kernel support {c:g} m is wider than the periodic length along "
                                  f"{'xyz'[k]} ({float(snap.period[k]):g} m)")
-    x = snap.particles.position
-    if x.shape[0] == 0:
-        return
-    try:
-        b = np.asarray(mesh.to_pyvista().bounds, dtype=np.float64).reshape(3, 2)
-    except Exception:  # a mesh without a pyvista dataset: nothing to check against
-        return
-    inside = np.ones(x.shape[0], bool)
-    for k in range(3):
-        if avg[k] or (snap.dim == 2 and snap.empty_axis == k):
-            continue
-        if snap.periodic[k]:  # images: the mesh must overlap the periodic domain
-            if b[k, 1] + c < snap.lower[k] or b[k, 0] - c > snap.upper[k]:
-                inside[:] = False
-            continue
-        inside &= (x[:, k] >= b[k, 0] - c) & (x[:, k] <= b[k, 1] + c)
-    if not inside.any():
-        raise ParameterError(f"the mesh (bounds {b[:, 0].tolist()} to {b[:, 1].tolist()} m) does not overlap "
-                             "the particles")
+    check_mesh_reach(mesh, snap, kernel)
 
 
 def _checked_options(mesh: Any, kernel: Any, fields: str | Iterable[str] | None, contacts: str, sign: str,

@@ -64,9 +64,18 @@ __all__ = ["Kernel", "Heaviside", "Gaussian", "Lucy", "Linear", "parse_kernel"]
 
 
 def _positive(name: str, value: float) -> float:
-    v = float(value)
+    """``value`` as a positive finite float; a :class:`ParameterError` in words otherwise (``name``: what it is)."""
+    unit = "" if name.endswith("cutoff") else " in metres"
+    if isinstance(value, str) and value.strip().lower().endswith("d"):
+        raise ParameterError(f"{name} must be a length{unit} (a number), got {value!r}: a width in mean particle "
+                             "diameters is a CLI form (-w 1d); in Python give the length, e.g. "
+                             "1.0 * snap.particles.diameter.mean()")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a positive finite number{unit}, got {value!r}") from None
     if not math.isfinite(v) or v <= 0.0:
-        raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
+        raise ParameterError(f"{name} must be a positive finite number{unit}, got {value!r}")
     return v
 
 

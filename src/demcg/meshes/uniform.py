@@ -18,7 +18,8 @@ periodic face. A 2-D snapshot (``snap.dim == 2``) is always averaged along its e
 have one cell there spanning the domain thickness, and fields are per volume using that thickness.
 
 Validation (:class:`~demcg.errors.ParameterError`): cell counts < 1, ``upper <= lower``, a kernel whose
-support exceeds half a periodic length (``2 c > L``), a grid that does not overlap the particles.
+support exceeds half a periodic length (``2 c > L``), a grid that does not overlap the particles, a grid
+none of whose cell centres sees a particle or contact (:mod:`demcg.meshes.reach`: every field would be zero).
 
 Cost: O(items x cells inside the kernel support), memory O(items + grid): one accumulator per channel group that is written (26 float64 per cell
 for the particles, 9 for pair contacts, 12 for walls); measured
@@ -41,6 +42,7 @@ from ..engine.sums import Sums
 from ..errors import ParameterError
 from ..snapshot import Snapshot
 from .base import MeshBase
+from .reach import check_mesh_reach
 
 FloatArray = NDArray[np.float64]
 AXES = ("x", "y", "z")
@@ -223,20 +225,7 @@ class UniformGrid(MeshBase):
             if snap.periodic[k] and not avg[k] and 2.0 * c > snap.period[k]:
                 raise ParameterError(f"kernel support {c:g} m is wider than half the periodic length along "
                                      f"{AXES[k]} ({snap.period[k] / 2:g} m of {snap.period[k]:g} m)")
-        x = snap.particles.position
-        if x.shape[0]:
-            inside = np.ones(x.shape[0], bool)
-            for k in range(3):
-                if avg[k]:
-                    continue
-                if snap.periodic[k]:
-                    if self.upper[k] + c < snap.lower[k] or self.lower[k] - c > snap.upper[k]:
-                        inside[:] = False
-                    continue
-                inside &= (x[:, k] >= self.lower[k] - c) & (x[:, k] <= self.upper[k] + c)
-            if not inside.any():
-                raise ParameterError(f"the grid [{self.lower.tolist()}, {self.upper.tolist()}] does not overlap "
-                                     "the particles")
+        check_mesh_reach(self, snap, kernel)  # the box overlaps the items, the cell centres see one
         return avg[0], avg[1], avg[2]
 
     def accumulator(self) -> GridAccumulator:
