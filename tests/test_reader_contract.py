@@ -1,4 +1,4 @@
-"""The reader contract (demcg.readers.contract.Reader) and the Series that demcg.read_series returns.
+"""The reader contract (demcg.readers.contract.Reader) and the SnapshotSeries that demcg.read_series returns.
 
 Every reader module must provide guess_can_open / list_times / read / read_series with the contract's
 parameters (mypy checks the types, in readers/__init__.py; this checks them at run time), tell its own
@@ -113,41 +113,41 @@ def test_read_takes_exactly_one_time() -> None:
 # ----------------------------------------------------------------------------------------- the series
 def test_series_knows_its_case_and_iterates_once() -> None:
     s = demcg.read_series(DEMO, "4.5:5")
-    assert isinstance(s, readers.Series) and isinstance(s, Iterator) and not isinstance(s, Sized)
-    assert not s.started and repr(s) == f"Series({str(DEMO)!r}, ? times, format=None)"
+    assert isinstance(s, readers.SnapshotSeries) and isinstance(s, Iterator) and isinstance(s, Sized)
+    assert readers.Series is readers.SnapshotSeries  # the former name
+    assert not s.started and repr(s) == f"SnapshotSeries({str(DEMO)!r}, 3 of 3 times, format='openfoam')"
     assert s.path == DEMO and s.format == "openfoam" and s.times == [4.5, 4.75, 5.0] and s.options == {}
-    assert iter(s) is s and not s.started
+    assert iter(s) is s and len(s) == 3
+    assert s.peek().time == pytest.approx(4.5, rel=1e-9) and not s.started and len(s) == 3  # peek keeps it
     first = next(s)
-    assert s.started and first.time == pytest.approx(4.5, rel=1e-9)
+    assert s.started and first.time == pytest.approx(4.5, rel=1e-9) and len(s) == 2
+    assert_same(first, demcg.read(DEMO, 4.5))
     rest = list(s)
     assert [r.time for r in rest] == pytest.approx([4.75, 5.0], rel=1e-9)
-    assert list(s) == [] and next(s, None) is None  # one pass, like a generator
+    assert list(s) == [] and next(s, None) is None and len(s) == 0  # one pass, like a generator
     assert_same(s.read(4.75), rest[0])  # any time again, whatever the iteration's state
     with pytest.raises(InputError, match="time 4.25 is not one of this series' times; nearest: 4.5"):
         s.read(4.25)  # not one of the selected times
 
 
-def test_series_reads_nothing_before_its_first_use(tmp_path: Path) -> None:
-    s = demcg.read_series(tmp_path / "nothing_here", "all")  # no error yet: lazy, like the generator
-    assert s.path == tmp_path / "nothing_here"
+def test_series_checks_path_and_times_when_made(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="no such file"):
-        next(s)
-    assert next(s, None) is None  # finished by its error, like a generator
-    bad = demcg.read_series(DEMO, "99")
+        demcg.read_series(tmp_path / "nothing_here", "all")
     with pytest.raises(InputError, match="time 99 is not an output time"):
-        bad.times  # noqa: B018
-    assert readers.Series(DEMO, "all", format="mercury", cloud="x").format == "mercury"  # as given
+        demcg.read_series(DEMO, "99")
+    with pytest.raises(InputError, match="not a recognised DEM output"):
+        demcg.read_series(tmp_path, "all")
 
 
-def test_series_close_and_pickle() -> None:
+def test_series_close_part_and_pickle() -> None:
     s = demcg.read_series(DEMO, "all", cloud="kinematicCloud")
-    copy = pickle.loads(pickle.dumps(s))  # unstarted: a description of what to read
+    copy = pickle.loads(pickle.dumps(s))  # a description of what to read, never a snapshot
     assert copy.times == s.times == demcg.list_times(DEMO) and copy.options == {"cloud": "kinematicCloud"}
     assert_same(next(copy), next(s))
-    with pytest.raises(TypeError, match="once its iteration has begun"):
-        pickle.dumps(s)
+    rest = pickle.loads(pickle.dumps(s))  # started: the times still to come
+    assert rest.times == s.remaining == demcg.list_times(DEMO)[1:]
+    part = s.part([4.5, 5.0])
+    assert part.times == [4.5, 5.0] and not part.started and len(s) == 3
+    assert [p.time for p in part] == pytest.approx([4.5, 5.0], rel=1e-9)
     s.close()
-    assert s.started and next(s, None) is None
-    unstarted = demcg.read_series(DEMO, "all")
-    unstarted.close()
-    assert next(unstarted, None) is None  # as a generator closed before it started
+    assert next(s, None) is None and len(s) == 0

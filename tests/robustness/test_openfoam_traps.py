@@ -66,7 +66,7 @@ def test_angular_momentum_may_be_missing_without_collision_records(silo: Path) -
     (cloud / "angularMomentum").unlink()
     for name in RECORDS:
         (cloud / name).unlink()
-    snap = demcg.read(silo, time=2.0)
+    snap = demcg.read(silo, time=2.0, reconcile="off")  # f without records: refused by default (check.py)
     assert snap.particles.n == 624 and snap.contacts.n == 0
     np.testing.assert_array_equal(snap.particles.angular_velocity, 0.0)
     assert any("angularMomentum" in n for n in snap.metadata["notes"])

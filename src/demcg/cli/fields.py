@@ -30,6 +30,8 @@ from .options import (
     mode_option,
     output_option,
     quiet_option,
+    reader_options,
+    reconcile_option,
     sign_option,
     times_option,
     width_option,
@@ -201,27 +203,31 @@ def openfoam_mesh(case: Path) -> Any:
 
 
 def _peek(series: Iterator[Snapshot], case: Path) -> tuple[Snapshot, Iterator[Snapshot]]:
+    """The first snapshot, and the whole series again (a :class:`~demcg.readers.SnapshotSeries` keeps its length)."""
+    from .. import readers
+
     try:
-        first = next(series)
+        first = series.peek() if isinstance(series, readers.SnapshotSeries) else next(series)
     except StopIteration:
         from ..errors import InputError
 
         raise InputError(case, "no snapshots for the selected times") from None
-    return first, itertools.chain([first], series)
+    return first, series if isinstance(series, readers.SnapshotSeries) else itertools.chain([first], series)
 
 
 @contextlib.contextmanager
 def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
                series: Iterator[Snapshot], options: dict[str, Any] | None = None) -> Iterator[tuple[Any, Any]]:
     """``--scheduler``: a Dask client for the whole command and a series the workers can read."""
-    from ..parallel import SnapshotSeries, check_scheduler, is_serial, open_scheduler
+    from ..readers import SnapshotSeries
+    from ..series.schedulers import check_scheduler, is_serial, open_scheduler
 
     check_scheduler(scheduler)
     if is_serial(scheduler):
         yield None, series
         return
     with open_scheduler(scheduler) as client:
-        yield client, SnapshotSeries(case, times, first=first, **(options or {}))
+        yield client, series if isinstance(series, SnapshotSeries) else SnapshotSeries(case, times, first=first, **(options or {}))
 
 
 def _time_label(t: float) -> str:
@@ -345,6 +351,7 @@ def fields_command(
     fixed_max_speed: float | None = fixed_speed_option(),
     time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
+    reconcile: str | None = reconcile_option(),
 ) -> None:
     """Coarse-grain a DEM case into VTK fields: one file per time plus a .pvd, or one time average.
 
@@ -379,8 +386,8 @@ def fields_command(
 
         raise InputError(mesh, "no such mesh file")
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)  # validate options early
-    ropts = fixed_reader_options(case, fixed_types, fixed_group, fixed_max_speed)
-
+    ropts = {**fixed_reader_options(case, fixed_types, fixed_group, fixed_max_speed),
+             **reader_options(case, reconcile)}
     first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if counts is not None:
@@ -401,8 +408,8 @@ def fields_command(
 
 def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_average: bool, quiet: bool,
                    kw: dict[str, Any], resume: bool = False) -> None:
-    from ..api import _effective_contacts, coarse_grain
-    from ..parallel import fixed_particles_label
+    from ..api import _effective_contacts, coarse_grain, coarse_grain_each
+    from ..series import Skipped, fixed_particles_label
     from ..writers.vtk import remove_replaced, write_collection
 
     if output.suffix.lower() == ".nc":  # one netCDF file: the average over the selected times
@@ -422,19 +429,22 @@ def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_avera
     if resume:
         for p in remove_stale_temporaries(output):
             _echo(f"removed stale temporary file {p}", quiet)
-    for snap in series:
-        if resume:
-            done = existing_output(output / f"fields_{_time_label(snap.time)}", target.n_cells, kern,
-                                   _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time,
-                                   fixed_particles_label(bool(kw.get("exclude_fixed"))))
-            if done is not None:
-                paths.append(done)
-                tlist.append(snap.time)
-                _echo(f"kept {done}", quiet)
-                continue
-        f = coarse_grain(snap, target, kern, **kw)
-        paths.append(f.to_vtk(output / f"fields_{_time_label(snap.time)}"))
-        tlist.append(snap.time)
+
+    def kept(snap: Snapshot) -> Path | None:
+        """--resume: the complete output of an earlier run for this snapshot's time."""
+        return existing_output(output / f"fields_{_time_label(snap.time)}", target.n_cells, kern,
+                               _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time,
+                               fixed_particles_label(bool(kw.get("exclude_fixed"))))
+
+    opts = {k: v for k, v in kw.items() if k != "standard_errors"}
+    for out in coarse_grain_each(series, target, kern, resume=kept if resume else None, **opts):
+        if isinstance(out, Skipped):
+            paths.append(out.done)
+            tlist.append(out.time)
+            _echo(f"kept {out.done}", quiet)
+            continue
+        paths.append(out.to_vtk(output / f"fields_{_time_label(out.times[0])}"))
+        tlist.append(out.times[0])
         _echo(f"wrote {paths[-1]}", quiet)
     pvd, removed = write_collection(paths, tlist, output / "fields.pvd", "fields")
     _echo(f"wrote {pvd} ({_plural(len(paths), 'time')})", quiet)
@@ -548,6 +558,7 @@ def profile_command(
                                      "standard-error band), or with --time-smooth a time x position map."),
     plot_field: str = typer.Option("u_x", "--plot-field", help="The CSV column --plot draws, e.g. u_x, rho, p, "
                                    "sigma_yy."),
+    reconcile: str | None = reconcile_option(),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
 
@@ -575,8 +586,8 @@ def profile_command(
         check_plot_column(plot_field, names)
         check_target(plot)
     check_target(output)
-    ropts = fixed_reader_options(case, fixed_types, fixed_group, fixed_max_speed)
-
+    ropts = {**fixed_reader_options(case, fixed_types, fixed_group, fixed_max_speed),
+             **reader_options(case, reconcile)}
     first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if first.dim == 2 and first.empty_axis == ax:
@@ -608,7 +619,7 @@ def profile_command(
             _echo(f"wrote {png}", quiet)
         return
     with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
-        if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
+        if isinstance(series, readers.SnapshotSeries):  # its length is known (Dask: the workers read it)
             f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)
         else:
             next(series)  # the first snapshot again

@@ -149,3 +149,27 @@ def fixed_reader_options(case: Path, types: str | None, group: str | None, speed
     if group is not None:
         return {"fixed_group": group}
     return {"fixed_max_speed": speed}
+
+
+RECONCILE_HELP = ("OpenFOAM: reconcile the recovered contact forces with the written f and torque: auto "
+                  "(default: when they fail the check), on, off.")
+
+
+def reader_options(path: Path, reconcile: str | None) -> dict[str, Any]:
+    """The reader options of ``--reconcile``: passed for OpenFOAM cases, refused for the other formats."""
+    if reconcile is None:  # every reader's own default (OpenFOAM: auto); no need to look at the path
+        return {}
+    from ..readers import detect_format
+
+    if detect_format(path) == "openfoam":
+        from ..readers.openfoam.check import check_mode
+
+        return {"reconcile": check_mode(reconcile)}
+    if reconcile is not None:
+        raise ParameterError("--reconcile applies to OpenFOAM cases only (the other formats write the forces)")
+    return {}
+
+
+def reconcile_option() -> Any:
+    """``--reconcile auto|on|off`` (OpenFOAM cases; refused for the other formats by :func:`reader_options`)."""
+    return typer.Option(None, "--reconcile", help=RECONCILE_HELP)

@@ -16,7 +16,7 @@ the axis and the distance) when no item is within reach:
   mode only) an axis along which nothing is within reach is refused.
 
 :func:`check_mesh_reach` adds the bounding-box overlap and picks the evaluation points of any mesh: it is
-the overlap check of :func:`demcg.api.check_support_and_overlap` and of ``UniformGrid.deposit``. An empty
+the overlap check of :func:`demcg.series.check_support_and_overlap` and of ``UniformGrid.deposit``. An empty
 snapshot (no particle) is valid and gives zero fields.
 """
 

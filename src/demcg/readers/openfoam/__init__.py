@@ -1,5 +1,6 @@
-"""OpenFOAM reader: ``icoUncoupledKinematicParcelFoam`` / ``basicKinematicCollidingCloud`` output (v1912
-ASCII; v2312 has the same layout apart from ``positions``), serial or decomposed (``processor*/``).
+"""OpenFOAM reader: ``icoUncoupledKinematicParcelFoam`` / ``basicKinematicCollidingCloud`` output (v1912;
+v2312 has the same layout apart from ``positions``), ``writeFormat`` ascii or binary, plain or gzipped
+(``writeCompression on``), serial, decomposed (``processor*/``) or reconstructed.
 
 The pair and wall contact forces are not written by OpenFOAM; they are recovered exactly from the
 collision records (tangential overlaps, wall contact vectors), the written state and the model
@@ -20,6 +21,7 @@ from typing import Any
 from ...snapshot import Snapshot
 from ..contract import check_options
 from .case import FoamCase, find_root
+from .check import check_mode
 from .cloud import force_check, read_raw, recover, to_snapshot
 
 __all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "read_time", "demo_case", "force_check", "check_forces",
@@ -65,7 +67,7 @@ def looks_like_case(p: Path) -> bool:
 
 
 #: the options this reader takes (see the module docstring); any other is refused
-OPTIONS = ("cloud", "nsub")
+OPTIONS = ("cloud", "nsub", "reconcile")
 
 
 def _check_opts(options: dict[str, Any]) -> None:
@@ -79,13 +81,18 @@ def list_times(path: Path, cloud: str | None = None, **options: Any) -> list[flo
 
 
 def read_series(path: Path, times: Sequence[float], cloud: str | None = None, nsub: int | None = None,
-                **options: Any) -> Iterator[Snapshot]:
-    """One snapshot per requested time (matched to the directory names), in the order given."""
+                reconcile: str | bool | None = "auto", **options: Any) -> Iterator[Snapshot]:
+    """One snapshot per requested time (matched to the directory names), in the order given.
+
+    ``reconcile``: ``"auto"`` (default) reconciles the recovered contact forces with the written f and
+    torque when they fail the check (:mod:`.check`), ``"on"`` always, ``"off"`` never.
+    """
     _check_opts(options)
+    check_mode(reconcile)
     case = FoamCase(path, cloud)
     entries = [case.entry(t) for t in times]
     for e in entries:
-        yield to_snapshot(case, e, nsub)
+        yield to_snapshot(case, e, nsub, reconcile)
 
 
 def read(path: Path, time: float, cloud: str | None = None, nsub: int | None = None, **options: Any) -> Snapshot:
@@ -93,21 +100,23 @@ def read(path: Path, time: float, cloud: str | None = None, nsub: int | None = N
     return next(iter(read_series(path, [time], cloud=cloud, nsub=nsub, **options)))
 
 
-def read_time(path: str | Path, time: float | str, cloud: str | None = None, nsub: int | None = None) -> Snapshot:
+def read_time(path: str | Path, time: float | str, cloud: str | None = None, nsub: int | None = None,
+              reconcile: str | bool | None = "auto") -> Snapshot:
     """Read one output time (a float matched to the directory names, or the directory name)."""
     case = FoamCase(path, cloud)
-    return to_snapshot(case, case.entry(time), nsub)
+    return to_snapshot(case, case.entry(time), nsub, reconcile)
 
 
 def check_forces(path: str | Path, time: float | str, cloud: str | None = None, nsub: int | None = None,
-                 half_kick: bool = True) -> dict[str, Any]:
+                 half_kick: bool = True, reconcile: str | bool | None = "off") -> dict[str, Any]:
     """Per-parcel recovered force sums (pair + wall) and OpenFOAM's ``f`` at one time.
 
-    Returns a dict: ``sum`` and ``f`` (N, 3) [N], ``rel`` = max|sum - f| / max|f|, ``torque_sum``,
-    ``torque``, ``rel_torque``, ``nsub``, ``nsub_source`` ("log", "fit", "given"), ``dt_s`` [s].
+    Returns a dict: ``sum`` and ``f`` (N, 3) [N], ``rel`` = max|sum - f| / max|f| (plain recovery),
+    ``torque_sum``, ``torque``, ``rel_torque``, ``nsub``, ``nsub_source`` ("log", "fit", "given"),
+    ``dt_s`` [s], ``meta`` (the check and, with ``reconcile`` auto/on, the reconciliation report).
     """
     case = FoamCase(path, cloud)
-    return force_check(case, case.entry(time), nsub, half_kick)
+    return force_check(case, case.entry(time), nsub, half_kick, reconcile)
 
 
 def demo_case() -> Path:
