@@ -364,6 +364,16 @@ CASES: list[Case] = [
          f"{BC}/U", "both U and U.gz exist"),
     Case("of-gz-points-truncated", GZ, cut_raw("constant/polyMesh/points.gz", 0.5), "constant/polyMesh/points.gz",
          "cannot decompress"),
+    # ---- issue 17's traps that are bad input (tests/robustness/ has the rest)
+    Case("of-angularMomentum-missing-with-records", S, rm(f"{SC}/angularMomentum"), f"{SC}/angularMomentum",
+         "missing while the cloud has \\d+ collision records"),
+    Case("of-pairdata-parenthesis-lost", S, sub(f"{SC}/collisionRecordsPairData", r"^(2\(\(.*\))\)$", r"\1"),
+         f"{SC}/collisionRecordsPairData", "not closed"),
+    Case("of-pairdata-parenthesis-moved", S, sub(f"{SC}/collisionRecordsPairData",
+                                                 r"^2\(\((\S+) (\S+) (\S+)\) \(", r"2((\1 \2) (\3 "),
+         f"{SC}/collisionRecordsPairData", "3 numbers"),
+    Case("lmp-units-unknown", "lammps", sub("log.lammps", r"^units\s+si", "units furlong"), "log.lammps",
+         "unknown LAMMPS unit system 'furlong'", LMP_P),
     # ---- LAMMPS / LIGGGHTS
     Case("lmp-particle-dump-missing", "lammps", rm(LMP_P), LMP_P, "no such file", LMP_P),
     Case("lmp-gz-truncated", "lammps", cut_raw(LMP_P, 0.5), LMP_P, "gzip", LMP_P),

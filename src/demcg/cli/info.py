@@ -68,7 +68,8 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
             row["nsub"] = snap.metadata["nSub"]
             row["nsub_source"] = snap.metadata.get("nSub_source")
         per_time.append(row)
-        info.update({"program": snap.format, "unit_system": snap.metadata.get("unit_system", "si"),
+        info.update({"program": snap.format, "program_from": snap.metadata.get("program_from"),
+                     "unit_system": snap.metadata.get("unit_system", "si"), "units": snap.metadata.get("units"),
                      "bounds": s["bounds"], "periodic": s["periodic"], "dim": s["dim"],
                      "empty_axis": snap.empty_axis, "walls": list(snap.wall_names)})
     info["selected"] = per_time
@@ -102,8 +103,9 @@ def _print(info: dict[str, Any]) -> None:
     head.add_row("path", info["path"])
     head.add_row("format", info["format"] + (f" (cloud {info['cloud']})" if "cloud" in info else ""))
     if "program" in info:
-        head.add_row("written by", PROGRAMS.get(info["program"], info["program"]))
-        head.add_row("unit system", info["unit_system"])
+        by = PROGRAMS.get(info["program"], info["program"])
+        head.add_row("written by", by + (f" (told by {escape(info['program_from'])})" if info.get("program_from") else ""))
+        head.add_row("unit system", escape(str(info.get("units") or info["unit_system"])))
     head.add_row("output times", _fmt_times(info["times"]))
     if "bounds" in info:
         lo, hi = info["bounds"]

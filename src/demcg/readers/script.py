@@ -36,6 +36,13 @@ class Script:
     boundary: tuple[str, str, str] | None = None
     #: ``group NAME style args...`` commands: NAME -> the [style, args...] of each (they add up)
     groups: dict[str, list[list[str]]] = field(default_factory=dict)
+    #: the ``units`` command's style (lj, real, metal, si, cgs, electron, micro, nano); in a log without one,
+    #: LAMMPS's default ``lj`` (a log echoes every command); ``None`` when no file says
+    units: str | None = None
+    #: where :attr:`units` comes from, in words (the file, or the log without a units command)
+    units_from: str | None = None
+    #: the file that says :attr:`units`
+    units_file: Path | None = None
 
 
 def script_candidates(folder: Path) -> list[Path]:
@@ -70,6 +77,7 @@ def parse_script(files: Sequence[Path]) -> Script:
             elif first.startswith("LAMMPS"):
                 sc.program = "lammps"
         text = re.sub(r"&\s*\n", " ", text)
+        units_before = sc.units
         dts: list[float] = []
         for raw in text.splitlines():
             line = raw.split("#", 1)[0].strip()
@@ -82,11 +90,21 @@ def parse_script(files: Sequence[Path]) -> Script:
         if dts and sc.dt is None:
             sc.dt = dts[-1]
             sc.dt_values = dts
+        if sc.units is not None and units_before is None:
+            sc.units_from, sc.units_file = f"the units command of {f.name}", f
+        elif sc.units is None and _is_log(f, text) and (sc.computes or sc.fixes or dts):
+            sc.units, sc.units_from, sc.units_file = "lj", f"LAMMPS's default: no units command in the log {f.name}", f
         if sc.computes or sc.fixes or sc.dt is not None:
             break  # the first useful file (a log, when there is one) is the whole story
     if sc.program is None and any(a[1:2] == ["pair/gran/local"] for a in sc.computes.values()):
         sc.program = "liggghts"
     return sc
+
+
+def _is_log(f: Path, text: str) -> bool:
+    """Whether ``f`` is a LAMMPS/LIGGGHTS log (it starts with the program's banner), not an input script."""
+    first = text[:400]
+    return ("LIGGGHTS" in first or first.startswith("LAMMPS")) and not f.name.startswith("in.")
 
 
 def _command(sc: Script, w: list[str], dts: list[float]) -> None:
@@ -104,6 +122,8 @@ def _command(sc: Script, w: list[str], dts: list[float]) -> None:
                 sc.gravity = g
     elif w[0] == "group" and len(w) >= 3:
         sc.groups.setdefault(w[1], []).append(w[2:])
+    elif w[0] == "units" and len(w) >= 2 and sc.units is None:
+        sc.units = w[1].lower()
     elif w[0] == "boundary" and len(w) >= 4:
         sc.boundary = (w[1], w[2], w[3])
     elif w[0] == "pair_style" and len(w) >= 2 and sc.pair_style is None:

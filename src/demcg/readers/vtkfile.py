@@ -12,7 +12,8 @@ The domain comes from ``bounds=`` (2x3), else from a LIGGGHTS ``*_boundingBox_<s
 the data, else from the particles' extent; ``periodic=`` (3 bools, default none) marks periodic axes,
 along which the positions are wrapped into the box. ``fixed_types=`` marks particles of those types fixed,
 ``fixed_max_speed=`` those whose speed is at most this (see :mod:`demcg.readers.fixed`; one of the two).
-The unit system is SI unless ``unit_system=`` says otherwise (``metadata["unit_system"]``).
+The unit system (``metadata["unit_system"]``) is ``unit_system=``, else the ``units`` command of that log or
+input script, else SI.
 LIGGGHTS writes positions in single precision (about 1e-5 m here). Any other option is refused
 (:data:`OPTIONS`).
 """
@@ -332,9 +333,12 @@ def list_times(path: Path, **options: Any) -> list[float]:
 def read_series(path: Path, times: Sequence[float], **options: Any) -> Iterator[Snapshot]:
     """One :class:`Snapshot` per requested time (particles only)."""
     check_options("particle VTK", options, OPTIONS)
-    system = options.get("unit_system", "si")
+    system = options.get("unit_system")
+    if system is None:  # the units command of a LAMMPS/LIGGGHTS log or input next to the files, else SI
+        system = _log(Path(path)).units or "si"
     if system not in UNIT_SYSTEMS:
         raise ParameterError(f"unknown unit system {system!r}; known: {', '.join(UNIT_SYSTEMS)}")
+    options = {**options, "unit_system": system}
     items = _items(Path(path), options)
     for t in times:
         cand = [it for it in items if abs(it.time - t) <= 1e-9 * max(abs(t), abs(it.time), 1e-300) or it.time == t]

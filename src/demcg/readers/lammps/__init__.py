@@ -42,6 +42,15 @@ density: float
     Material density [kg/m^3] when the dump has neither mass nor density.
 diameter: float
     Particle diameter [m] when the dump has neither radius nor diameter.
+unit_system: str
+    The run's unit system (LAMMPS ``units`` style); default: the dump's ``ITEM: UNITS``, else the ``units``
+    command of the log / input script (a log without one: LAMMPS's default ``lj``), else SI, assumed and said
+    so in ``metadata["units"]``. Recorded in ``metadata["unit_system"]``: it labels every output.
+
+The program that wrote the dumps (``Snapshot.format``, "lammps" or "liggghts") is the log's / input's banner
+or commands, else told by the dump itself (LIGGGHTS ``pair/gran/local`` contact columns; LAMMPS's
+``ITEM: UNITS`` and ``%-1.16e`` box bounds, which LIGGGHTS writes as ``%g``); ``metadata["program_from"]``
+says which.
 
 Any other option is refused (:data:`OPTIONS` lists them).
 
@@ -73,7 +82,7 @@ __all__ = ["guess_can_open", "detect", "list_times", "read", "read_series", "rea
 
 #: the options this reader takes (see the module docstring); any other is refused
 OPTIONS = ("dt", "contacts", "walls", "fixed_types", "fixed_group", "fixed_max_speed", "columns", "contact_columns",
-           "wall_columns", "input", "gravity", "density", "diameter")
+           "wall_columns", "input", "gravity", "density", "diameter", "unit_system")
 
 
 def guess_can_open(path: Path) -> bool:

@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import InputError
+from ...errors import InputError, ParameterError
+from ...fields.vocab import UNIT_SYSTEMS
 from ...snapshot import Contacts, Particles, Snapshot, Walls, minimum_image
 from ..fixed import fixed_mask
 from ..script import Script
@@ -71,14 +72,52 @@ def build(block: DumpBlock, ser: DumpSeries, loc: LocalIndex, opts: dict[str, An
         walls, wall_names = _walls_per_atom(per_atom_walls, c.data[order], particles, lo, hi, periodic)
     if notes:
         meta["notes"] = notes
-    program = ser.script.program or ("liggghts" if cblock is not None and len(cblock.columns) == 16
-                                     else "lammps")
+    program, meta["program_from"] = _program(block, cblock, ser)
+    meta["unit_system"], meta["units"] = _unit_system(block, ser, opts)
     gravity = opts.get("gravity")
     g = np.asarray(gravity, float).reshape(3) if gravity is not None else ser.script.gravity
     snap = Snapshot(time=float(time), particles=particles, contacts=contacts, walls=walls,
                     bounds=np.array([lo, hi]), periodic=periodic, dim=3, gravity=g, source=str(block.path),
                     format=program, wall_names=tuple(wall_names), metadata=meta)
     return snap.validate()
+
+
+def _program(block: DumpBlock, cblock: DumpBlock | None, ser: DumpSeries) -> tuple[str, str]:
+    """Which program wrote the dump ("lammps" or "liggghts") and how that is known, in words."""
+    sc = ser.script
+    if sc.program is not None and sc.files:
+        return sc.program, f"the log / input script {sc.files[0].name}"
+    if cblock is not None and len(cblock.columns) == 16:
+        return "liggghts", "the 16 columns of a compute pair/gran/local dump"
+    if block.units is not None:
+        return "lammps", "the dump's ITEM: UNITS (LIGGGHTS does not write it)"
+    if block.full_precision_box:
+        return "lammps", "the dump's box bounds written as %-1.16e (LAMMPS; LIGGGHTS writes %g)"
+    return "liggghts", "the dump's box bounds written as %g (LIGGGHTS; current LAMMPS writes %-1.16e)"
+
+
+def _unit_system(block: DumpBlock, ser: DumpSeries, opts: dict[str, Any]) -> tuple[str, str]:
+    """The run's unit system (LAMMPS ``units`` style: si, cgs, lj, real, metal, micro, nano, electron) and
+    where it comes from: ``unit_system=``, the dump's ITEM: UNITS, the log's / input's ``units`` command (a
+    log without one: LAMMPS's default lj), else SI assumed (said so)."""
+    given = opts.get("unit_system")
+    system, how = None, ""
+    if given is not None:
+        system, how = str(given).lower(), "given (unit_system=)"
+    elif block.units is not None:
+        system, how = block.units, "the dump's ITEM: UNITS"
+    elif ser.script.units is not None:
+        system, how = ser.script.units, str(ser.script.units_from)
+    if system is None:
+        return "si", "si assumed: no log or input script with a units command next to the dumps (unit_system= says)"
+    if (system not in UNIT_SYSTEMS or system == "dimensionless") and given is None:
+        culprit = block.path if block.units is not None else (ser.script.units_file or block.path)
+        raise InputError(culprit, f"unknown LAMMPS unit system {system!r} ({how}); known: "
+                                     f"{', '.join(k for k in UNIT_SYSTEMS if k != 'dimensionless')}")
+    if system not in UNIT_SYSTEMS or system == "dimensionless":
+        raise ParameterError(f"unknown LAMMPS unit system {system!r} ({how}); known: "
+                             f"{', '.join(k for k in UNIT_SYSTEMS if k != 'dimensionless')}")
+    return system, f"{system} ({how})"
 
 
 # ----------------------------------------------------------------------------------------- particles

@@ -8,6 +8,7 @@ its first lines.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,10 @@ FloatArray = NDArray[np.float64]
 
 __all__ = ["DumpBlock", "is_dump", "read_blocks"]
 
+#: a box bound as LAMMPS writes it since 2014 (``%-1.16e``: 16 decimals and an exponent; the
+#: real LAMMPS runs in tests/fixtures/lammps, while LIGGGHTS 3 writes ``%g``: tests/fixtures/liggghts)
+_FULL_PRECISION = re.compile(r"-?\d\.\d{16}e[+-]\d+\s")
+
 
 @dataclass
 class DumpBlock:
@@ -29,7 +34,9 @@ class DumpBlock:
 
     ``kind`` is ``"ATOMS"`` or ``"ENTRIES"``; ``data`` is (n, ncol); ``lo``/``hi`` the box [m];
     ``flags`` the boundary flags per axis (``"pp"``, ``"ff"``, ...); ``line`` the 1-based line of the
-    first data row in ``path``.
+    first data row in ``path``; ``units`` the ``ITEM: UNITS`` value (LAMMPS ``dump_modify units yes``);
+    ``full_precision_box``: the box bounds are written as ``%-1.16e`` (as current LAMMPS versions do;
+    LIGGGHTS writes them as ``%g``).
     """
 
     path: Path
@@ -42,6 +49,8 @@ class DumpBlock:
     flags: tuple[str, str, str]
     line: int
     time: float | None = None
+    units: str | None = None
+    full_precision_box: bool = False
 
     @property
     def n(self) -> int:
@@ -109,6 +118,8 @@ class _Header:
     flags: tuple[str, str, str] = ("pp", "pp", "pp")
     kind: str = ""
     columns: list[str] = field(default_factory=list)
+    units: str | None = None
+    full_precision_box: bool = False
 
 
 def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) -> Iterator[DumpBlock]:
@@ -138,7 +149,8 @@ def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) ->
             data = None
             if parse and (want is None or h.timestep in want):
                 data = parse_rows(rows, len(h.columns), path, first, what="row")
-            yield DumpBlock(path, h.timestep, h.kind, h.columns, data, h.lo, h.hi, h.flags, first, h.time)
+            yield DumpBlock(path, h.timestep, h.kind, h.columns, data, h.lo, h.hi, h.flags, first, h.time, h.units,
+                            h.full_precision_box)
             prev = (h.natoms, "NUMBER OF " + ("ATOMS" if h.kind == "ATOMS" else "ENTRIES"))
             line = src.next()
 
@@ -175,7 +187,8 @@ def _header_item(src: _Lines, item: str, h: _Header) -> bool:
         except (ValueError, IndexError):
             raise InputError(path, f"bad time {s.strip()!r}", src.lineno) from None
     elif item.startswith("UNITS"):
-        src.need("the units")
+        words = src.need("the units").split()
+        h.units = words[0].lower() if words else None
     elif item.startswith("NUMBER OF"):
         s = src.need("the number of atoms")
         try:
@@ -206,6 +219,8 @@ def _box_bounds(src: _Lines, words: list[str], h: _Header) -> None:
         try:
             v = [float(x) for x in s.split()]
             h.lo[ax], h.hi[ax] = v[0], v[1]
+            if ax == 0:
+                h.full_precision_box = _FULL_PRECISION.match(s.strip()) is not None
             if not (math.isfinite(v[0]) and math.isfinite(v[1]) and v[0] <= v[1]):
                 raise ValueError
         except (ValueError, IndexError):
