@@ -38,7 +38,7 @@ PENDING_API_MODULES = (
 # every other module of the package must have an entry on the API page
 INTERNAL_MODULES = re.compile(
     r"^demcg\.(__main__|_version|cli(\..*)?|engine|engine\.(?!sums$).*|analysis"
-    r"|readers\.openfoam\.(binary|case|check|cloud|forces|lists|mesh|reconcile)|readers\.(text|script)"
+    r"|readers\.openfoam\.(binary|case|check|cloud|forces|lists|mesh|nesting|reconcile)|readers\.(text|script)"
     r"|readers\.lammps\.(build|columns|dump|local|series))$"
 )
 
