@@ -58,6 +58,8 @@ def test_fields_of_a_dimensionless_run_are_labelled_so(tmp_path: Path, capsys: p
     grid = demcg.UniformGrid(snap.lower, snap.upper, (1, 1, 5), average=("x", "y"))
     f = demcg.coarse_grain(snap, grid, demcg.Heaviside())
     assert f.unit_system == "dimensionless" and f.unit("p") == "M L^-1 T^-2 (dimensionless units)"
+    rc, out, err = _cli(["info", MER], capsys)  # lengths and times in the run's units, not m and s
+    assert rc == 0 and "z: [0, 21.8414] L" in out and "time [T]" in out and "[m]" not in out, out
     f2 = demcg.coarse_grain(demcg.read_series(MER, "latest"), grid, demcg.Heaviside())
     assert f2.unit_system == "dimensionless"
     rc, _, err = _cli(["profile", MER, "-o", tmp_path / "m.csv", "--axis", "z", "--bins", "5", "--kernel",

@@ -70,6 +70,7 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
         per_time.append(row)
         info.update({"program": snap.format, "program_from": snap.metadata.get("program_from"),
                      "unit_system": snap.metadata.get("unit_system", "si"), "units": snap.metadata.get("units"),
+                     "time_unit": snap.metadata.get("time_unit"),
                      "bounds": s["bounds"], "periodic": s["periodic"], "dim": s["dim"],
                      "empty_axis": snap.empty_axis, "walls": list(snap.wall_names)})
     info["selected"] = per_time
@@ -92,6 +93,13 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
     return info
 
 
+def _unit(dimensions: tuple[int, int, int], system: str) -> str:
+    """The unit of ``dimensions`` in ``system``, short: ``m``, ``cm``, ``L`` (lj), ..."""
+    from ..fields.vocab import unit_label
+
+    return unit_label(dimensions, system).split(" (")[0]
+
+
 def _print(info: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.markup import escape
@@ -99,6 +107,9 @@ def _print(info: dict[str, Any]) -> None:
 
     con = Console()
     axes = "xyz"
+    system = str(info.get("unit_system") or "si")
+    length = _unit((0, 1, 0), system)  # the run's own units: never "m" for an lj or dimensionless run
+    tunit = str(info.get("time_unit") or _unit((0, 0, 1), system))
     head = Table(show_header=False, box=None)
     head.add_row("path", info["path"])
     head.add_row("format", info["format"] + (f" (cloud {info['cloud']})" if "cloud" in info else ""))
@@ -109,7 +120,7 @@ def _print(info: dict[str, Any]) -> None:
     head.add_row("output times", _fmt_times(info["times"]))
     if "bounds" in info:
         lo, hi = info["bounds"]
-        head.add_row("domain", "  ".join(f"{axes[k]}: [{lo[k]:.6g}, {hi[k]:.6g}] m" for k in range(3)))
+        head.add_row("domain", "  ".join(f"{axes[k]}: [{lo[k]:.6g}, {hi[k]:.6g}] {length}" for k in range(3)))
         per = [axes[k] for k in range(3) if info["periodic"][k]]
         head.add_row("periodic", ", ".join(per) if per else "none")
         dim = f"{info['dim']}-D" + (f" (empty axis {axes[info['empty_axis']]})" if info.get("empty_axis") is not None
@@ -122,7 +133,8 @@ def _print(info: dict[str, Any]) -> None:
         head.add_row("fixed particles", f"{fixed[-1]['fixed']} ({fixed[-1]['fixed_by']})")
     con.print(head)
     tab = Table(title="selected times")
-    for col in ("time [s]", "particles", "pair contacts", "wall contacts", "d min [m]", "d max [m]", "nSub"):
+    for col in (f"time [{tunit}]", "particles", "pair contacts", "wall contacts", f"d min [{length}]",
+                f"d max [{length}]", "nSub"):
         tab.add_column(escape(col), justify="right")
     for r in info["selected"]:
         tab.add_row(f"{r['time']:.10g}", str(r["particles"]), str(r["pair_contacts"]), str(r["wall_contacts"]),
