@@ -66,7 +66,8 @@ def test_angular_momentum_may_be_missing_without_collision_records(silo: Path) -
     (cloud / "angularMomentum").unlink()
     for name in RECORDS:
         (cloud / name).unlink()
-    snap = demcg.read(silo, time=2.0, reconcile="off")  # f without records: refused by default (check.py)
+    with pytest.warns(UserWarning, match="no contact record"):  # f without records: refused unless "off"
+        snap = demcg.read(silo, time=2.0, reconcile="off")
     assert snap.particles.n == 624 and snap.contacts.n == 0
     np.testing.assert_array_equal(snap.particles.angular_velocity, 0.0)
     assert any("angularMomentum" in n for n in snap.metadata["notes"])
@@ -77,7 +78,16 @@ def _pair_line(lines: list[str], count: int = 2) -> int:
     return _first(lines, rf"^{count}\(\(")
 
 
-def test_pair_data_missing_closing_parenthesis_names_the_line(silo: Path) -> None:
+@pytest.fixture(params=["interpreted", "compiled"])
+def walk_mode(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """The structure walks run as Python (small bodies) or compiled by numba (large ones): both, here."""
+    from demcg.readers.openfoam import nesting
+
+    monkeypatch.setattr(nesting, "COMPILE_ABOVE_BYTES", 10**12 if request.param == "interpreted" else -1)
+    return str(request.param)
+
+
+def test_pair_data_missing_closing_parenthesis_names_the_line(silo: Path, walk_mode: str) -> None:
     """The issue's case: ``2((a b c) (d e f)`` with the next line intact."""
     p = silo / CLOUD / "collisionRecordsPairData"
 
@@ -94,7 +104,7 @@ def test_pair_data_missing_closing_parenthesis_names_the_line(silo: Path) -> Non
     assert str(p) in msg and f"{p}:{line}:" in msg and "not closed" in msg, msg
 
 
-def test_pair_data_parenthesis_moved_between_vectors_names_the_line(silo: Path) -> None:
+def test_pair_data_parenthesis_moved_between_vectors_names_the_line(silo: Path, walk_mode: str) -> None:
     """``2((a b) (c d e f))``: the same number of numbers, read as if intact today."""
     p = silo / CLOUD / "collisionRecordsPairData"
 
@@ -130,7 +140,7 @@ def test_pair_data_sub_list_count_that_disagrees_names_the_line(silo: Path) -> N
     assert str(p) in msg and f"{p}:{line}:" in msg and "announces" in msg, msg
 
 
-def test_vector_list_parenthesis_moved_to_the_next_line_names_the_line(silo: Path) -> None:
+def test_vector_list_parenthesis_moved_to_the_next_line_names_the_line(silo: Path, walk_mode: str) -> None:
     p = silo / CLOUD / "U"
 
     def move(lines: list[str]) -> int:
@@ -146,7 +156,7 @@ def test_vector_list_parenthesis_moved_to_the_next_line_names_the_line(silo: Pat
     assert str(p) in msg and f"{p}:{line + 1}:" in msg, msg
 
 
-def test_positions_vector_with_four_numbers_names_the_line(silo: Path) -> None:
+def test_positions_vector_with_four_numbers_names_the_line(silo: Path, walk_mode: str) -> None:
     """``(x y z w) celli`` then ``(x y) celli``: the total count agrees, the entries do not."""
     p = silo / CLOUD / "positions"
 
@@ -166,7 +176,7 @@ def test_positions_vector_with_four_numbers_names_the_line(silo: Path) -> None:
     assert str(p) in msg and f"{p}:{line}:" in msg, msg
 
 
-def test_intact_files_still_read_and_scalar_lists_refuse_parentheses(silo: Path) -> None:
+def test_intact_files_still_read_and_scalar_lists_refuse_parentheses(silo: Path, walk_mode: str) -> None:
     assert demcg.read(silo, time=2.0).contacts.n > 0
     p = silo / CLOUD / "d"
 

@@ -3,9 +3,10 @@
 :mod:`.lists` converts all the numbers of a list in one call and recovers the nesting from the token counts,
 which cannot see a parenthesis that is missing or moved while the number of numbers still adds up
 (``2((a b c) (d e f)`` with the closing one lost, ``(a b c`` with its ``)`` on the next line,
-``(x y z w) celli`` then ``(x y) celli``). These walks check the structure byte by byte (compiled; about
-5 ns per byte, 15-20 % of the time the list's numbers take) and name the line of the first entry that is
-not what the list's type says:
+``(x y z w) celli`` then ``(x y) celli``). These walks check the structure byte by byte and name the line of
+the first entry that is not what the list's type says. Like :mod:`.walks` they are written in numba's subset
+of Python: interpreted up to :data:`COMPILE_ABOVE_BYTES` (the demo and the fixtures are read without
+importing numba), compiled above (about 5 ns per byte, 15-20 % of the time the list's numbers take):
 
 * flat lists (:func:`check_flat`): each entry a number (scalars, labels), ``(x y z)`` (vectors),
   ``(x y z) celli`` (``positions``) or ``(b0 b1 b2 b3) celli tetFacei tetPti`` (``coordinates``);
@@ -15,7 +16,10 @@ not what the list's type says:
 
 from __future__ import annotations
 
-import numba
+from collections.abc import Callable
+from types import FunctionType
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -32,36 +36,31 @@ _OK, _NO_OPEN, _UNCLOSED, _NESTED, _GROUP_COUNT, _ENTRY_SHORT, _STRAY, _BAD_COUN
     _NO_BRACE = range(11)
 
 
-@numba.njit(cache=True)
 def _space(c: int) -> bool:
     return c == 32 or (9 <= c <= 13)
 
 
-@numba.njit(cache=True)
 def _bracket(c: int) -> bool:
     return c == _OPEN or c == _CLOSE or c == _LBRACE or c == _RBRACE
 
 
-@numba.njit(cache=True)
 def _skip(b: NDArray[np.uint8], i: int) -> int:
-    n = b.shape[0]
+    n = len(b)
     while i < n and _space(b[i]):
         i += 1
     return i
 
 
-@numba.njit(cache=True)
 def _word(b: NDArray[np.uint8], i: int) -> int:
-    n = b.shape[0]
+    n = len(b)
     while i < n and not _space(b[i]) and not _bracket(b[i]):
         i += 1
     return i
 
 
-@numba.njit(cache=True)
 def _group(b: NDArray[np.uint8], i: int) -> tuple[int, int, int]:
     """The ``( w w ... )`` group at ``i`` (a '('): (error, position after it or of the error, words)."""
-    n = b.shape[0]
+    n = len(b)
     start = i
     i += 1
     cnt = 0
@@ -78,13 +77,12 @@ def _group(b: NDArray[np.uint8], i: int) -> tuple[int, int, int]:
         cnt += 1
 
 
-@numba.njit(cache=True)
 def _walk_flat(b: NDArray[np.uint8], inside: int, after: int) -> tuple[int, int, int, int]:
     """Entries of ``inside`` numbers in parentheses (none: 0) then ``after`` bare numbers.
 
     Returns (error, byte position, entry index, count found); error 0: the count of entries is the third.
     """
-    n = b.shape[0]
+    n = len(b)
     i = 0
     e = 0
     while True:
@@ -111,7 +109,6 @@ def _walk_flat(b: NDArray[np.uint8], inside: int, after: int) -> tuple[int, int,
         e += 1
 
 
-@numba.njit(cache=True)
 def _item(b: NDArray[np.uint8], i: int, width: int) -> tuple[int, int, int]:
     """One entry of a sub-list at ``i``: a number (width 1) or a ``(x y z)`` vector; (error, next, count)."""
     if width == 1:
@@ -129,10 +126,9 @@ def _item(b: NDArray[np.uint8], i: int, width: int) -> tuple[int, int, int]:
     return _OK, j, 1
 
 
-@numba.njit(cache=True)
 def _sublist(b: NDArray[np.uint8], i: int, width: int) -> tuple[int, int, int]:
     """The ``( e1 ... )`` sub-list at ``i`` (a '('): (error, next or error position, entries)."""
-    n = b.shape[0]
+    n = len(b)
     start = i
     i += 1
     cnt = 0
@@ -151,10 +147,9 @@ def _sublist(b: NDArray[np.uint8], i: int, width: int) -> tuple[int, int, int]:
         cnt += 1
 
 
-@numba.njit(cache=True)
 def _walk_ff(b: NDArray[np.uint8], width: int) -> tuple[int, int, int, int, int]:
     """Entries ``k(e1 .. ek)`` / ``k{e}``; returns (error, position, entry, announced k, found)."""
-    n = b.shape[0]
+    n = len(b)
     i = 0
     e = 0
     while True:
@@ -195,6 +190,33 @@ def _walk_ff(b: NDArray[np.uint8], width: int) -> tuple[int, int, int, int, int]
         e += 1
 
 
+#: bytes of a list body above which the walks are compiled: interpreted they take about 1.1 us per byte
+#: (0.05 s for the demo's positions, 0.18 s for its 166 kB of pair records), less than importing numba and
+#: loading its cache (0.8-2 s at load 6-8)
+COMPILE_ABOVE_BYTES = 500_000
+
+#: the helpers the walks call: compiled before them (numba resolves them as globals)
+_HELPERS = ("_space", "_bracket", "_skip", "_word", "_group", "_item", "_sublist")
+_compiled: dict[str, Callable[..., Any]] = {}
+
+
+def _run(walk: Callable[..., Any], b: NDArray[np.uint8], *args: Any) -> Any:
+    """``walk(b, *args)``: interpreted for up to :data:`COMPILE_ABOVE_BYTES` bytes, else compiled (numba)."""
+    if len(b) <= COMPILE_ABOVE_BYTES:
+        return walk(b.tobytes(), *args)  # bytes: indexing them is what the interpreter does fastest
+    fn = _compiled.get(walk.__name__)
+    if fn is None:
+        import numba
+
+        # compiled copies whose globals name compiled copies of the helpers (the Python ones stay as they are)
+        g = dict(globals())
+        for name in (*_HELPERS, walk.__name__):
+            py = globals()[name]
+            g[name] = numba.njit(cache=True)(FunctionType(py.__code__, g, name))
+        fn = _compiled[walk.__name__] = g[walk.__name__]
+    return fn(b, *args)
+
+
 def _line(body: bytes, first_line: int, pos: int) -> int:
     return first_line + body.count(b"\n", 0, pos)
 
@@ -212,7 +234,7 @@ def check_flat(path: object, body: bytes, first_line: int, width: int, count: in
     if width not in FLAT_SHAPES:
         return
     inside, after = FLAT_SHAPES[width]
-    err, pos, entry, found = _walk_flat(np.frombuffer(body, np.uint8), inside, after)
+    err, pos, entry, found = _run(_walk_flat, np.frombuffer(body, np.uint8), inside, after)
     shape = f"({' '.join(['n'] * inside)})" + "".join(" n" for _ in range(after)) if inside else "a number"
     if err == _OK:
         if count is not None and count >= 0 and entry != count:
@@ -234,7 +256,7 @@ def check_flat(path: object, body: bytes, first_line: int, width: int, count: in
 def check_field_field(path: object, body: bytes, first_line: int, width: int) -> None:
     """Check the body of a list of lists (``k(...)`` / ``k{...}`` entries of numbers, ``width`` 1, or
     ``(x y z)`` vectors, ``width`` 3); raises :class:`InputError` naming the line."""
-    err, pos, entry, k, found = _walk_ff(np.frombuffer(body, np.uint8), width)
+    err, pos, entry, k, found = _run(_walk_ff, np.frombuffer(body, np.uint8), width)
     if err == _OK:
         return
     item = "numbers" if width == 1 else "(x y z) vectors"
