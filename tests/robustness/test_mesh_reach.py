@@ -88,7 +88,9 @@ def test_cli_fields_above_the_bed_is_an_error(tmp_path: Path, capsys: pytest.Cap
                "0.15,0.105,0.8", "-w", "1d", "-q"])
     _, err = capsys.readouterr()
     assert rc == 2, err
-    assert err.count("\n") == 1 and "along z" in err and "evaluation point" in err, err
+    errors = [ln for ln in err.splitlines() if ln.startswith("error:")]  # (the reader may warn first)
+    assert len(errors) == 1 and "along z" in errors[0] and "evaluation point" in errors[0], err
+    assert "Traceback" not in err
     assert not (out / "fields.pvd").exists()
 
 

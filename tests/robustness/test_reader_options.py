@@ -106,7 +106,9 @@ def test_exclude_fixed_with_nothing_fixed_is_an_error_that_says_how(capsys: pyte
     rc, _, err = _cli(["profile", LIG, "-o", out, "--axis", "z", "--bins", "10", "--kernel", "heaviside",
                        "--exclude-fixed", "-q"], capsys)
     assert rc == 2, err
-    assert err.count("\n") == 1 and "no particle is marked fixed" in err and "--fixed-types" in err, err
+    errors = [ln for ln in err.splitlines() if ln.startswith("error:")]  # (the reader may warn first)
+    assert len(errors) == 1 and "no particle is marked fixed" in errors[0] and "--fixed-types" in errors[0], err
+    assert "Traceback" not in err
     assert not out.exists()
     snap = demcg.read(LIG)
     grid = demcg.UniformGrid(snap.lower, snap.upper, (1, 1, 10), average=("x", "y"))

@@ -64,13 +64,17 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
                "wall_contacts": s["wall_contacts"], "diameter_min": s["diameter_min"],
                "diameter_max": s["diameter_max"], "fixed": int(snap.particles.fixed.sum()),
                "fixed_by": snap.metadata.get("fixed_by")}
+        if snap.metadata.get("force_balance") not in (None, "unchecked"):  # LAMMPS/LIGGGHTS: dumped f vs contacts
+            row["force_balance"] = snap.metadata["force_balance"]
+            row["force_balance_error"] = snap.metadata["force_balance_error"]
+        if snap.metadata.get("time_unit") == "timestep":
+            info["time_unit"] = "step"
         if "nSub" in snap.metadata:
             row["nsub"] = snap.metadata["nSub"]
             row["nsub_source"] = snap.metadata.get("nSub_source")
         per_time.append(row)
         info.update({"program": snap.format, "program_from": snap.metadata.get("program_from"),
                      "unit_system": snap.metadata.get("unit_system", "si"), "units": snap.metadata.get("units"),
-                     "time_unit": snap.metadata.get("time_unit"),
                      "bounds": s["bounds"], "periodic": s["periodic"], "dim": s["dim"],
                      "empty_axis": snap.empty_axis, "walls": list(snap.wall_names)})
     info["selected"] = per_time
@@ -109,7 +113,6 @@ def _print(info: dict[str, Any]) -> None:
     axes = "xyz"
     system = str(info.get("unit_system") or "si")
     length = _unit((0, 1, 0), system)  # the run's own units: never "m" for an lj or dimensionless run
-    tunit = str(info.get("time_unit") or _unit((0, 0, 1), system))
     head = Table(show_header=False, box=None)
     head.add_row("path", info["path"])
     head.add_row("format", info["format"] + (f" (cloud {info['cloud']})" if "cloud" in info else ""))
@@ -133,14 +136,20 @@ def _print(info: dict[str, Any]) -> None:
         head.add_row("fixed particles", f"{fixed[-1]['fixed']} ({fixed[-1]['fixed_by']})")
     con.print(head)
     tab = Table(title="selected times")
-    for col in (f"time [{tunit}]", "particles", "pair contacts", "wall contacts", f"d min [{length}]",
-                f"d max [{length}]", "nSub"):
+    balance = any("force_balance" in r for r in info["selected"])
+    tcol = "step (no dt known)" if info.get("time_unit") == "step" else f"time [{_unit((0, 0, 1), system)}]"
+    for col in (tcol, "particles", "pair contacts", "wall contacts", f"d min [{length}]", f"d max [{length}]",
+                "nSub") + (
+            ("balance",) if balance else ()):
         tab.add_column(escape(col), justify="right")
     for r in info["selected"]:
-        tab.add_row(f"{r['time']:.10g}", str(r["particles"]), str(r["pair_contacts"]), str(r["wall_contacts"]),
-                    "-" if r["diameter_min"] is None else f"{r['diameter_min']:.6g}",
-                    "-" if r["diameter_max"] is None else f"{r['diameter_max']:.6g}",
-                    f"{r['nsub']} ({r['nsub_source']})" if "nsub" in r else "-")
+        cells = [f"{r['time']:.10g}", str(r["particles"]), str(r["pair_contacts"]), str(r["wall_contacts"]),
+                 "-" if r["diameter_min"] is None else f"{r['diameter_min']:.6g}",
+                 "-" if r["diameter_max"] is None else f"{r['diameter_max']:.6g}",
+                 f"{r['nsub']} ({r['nsub_source']})" if "nsub" in r else "-"]
+        if balance:
+            cells.append(str(r.get("force_balance", "-")))
+        tab.add_row(*cells)
     con.print(tab)
     if "check_forces" in info:
         ct = Table(title="recovered contact forces vs OpenFOAM f: max|sum - f| / max|f|", min_width=60)

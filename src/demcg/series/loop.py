@@ -41,15 +41,25 @@ def fixed_particles_label(exclude_fixed: bool) -> str:
     return "boundary (excluded)" if exclude_fixed else "particles"
 
 
+#: reader metadata keys a snapshot passes on to its fields when present (strings and numbers): the unit system,
+#: the time unit (``"timestep"`` when the times are step numbers), the LAMMPS/LIGGGHTS force balance
+CARRIED = ("unit_system", "time_unit", "force_balance", "force_balance_error", "force_balance_particles",
+           "force_balance_cause", "walls_missing", "contact_zero_force")
+
+
 def snapshot_metadata(snap: Snapshot, exclude_fixed: bool) -> dict[str, Any]:
-    """The metadata a snapshot gives its fields: source, format, unit system (``unit_system``, which labels
-    every output), how fixed particles were treated and found (``fixed_by``) (a new dict, no reference to the
-    snapshot)."""
-    meta = {"source": snap.source, "format": snap.format, "fixed_particles": fixed_particles_label(exclude_fixed),
-            "unit_system": str(snap.metadata.get("unit_system") or "si")}
+    """The metadata a snapshot gives its fields: source, format, how fixed particles were treated and found
+    (``fixed_by``), the unit system (``unit_system``, which labels every output; SI when the reader says
+    none) and the reader's other :data:`CARRIED` keys it has (a new dict, no reference to the snapshot)."""
+    out: dict[str, Any] = {"source": snap.source, "format": snap.format,
+                           "fixed_particles": fixed_particles_label(exclude_fixed)}
+    out.update({k: snap.metadata[k] for k in CARRIED if isinstance(snap.metadata.get(k), str | int | float)})
+    out.setdefault("unit_system", "si")
     if snap.metadata.get("fixed_by") is not None:
-        meta["fixed_by"] = str(snap.metadata["fixed_by"])
-    return meta
+        out["fixed_by"] = str(snap.metadata["fixed_by"])
+    if snap.atom_stress is not None:  # what the sigma_atom field is made of (Fields refuses it otherwise)
+        out["atom_stress"] = str(snap.metadata.get("atom_stress_terms") or "Snapshot.atom_stress")
+    return out
 
 
 def mesh_bounds(mesh: Any) -> np.ndarray | None:
