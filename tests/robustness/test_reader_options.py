@@ -120,7 +120,7 @@ def test_exclude_fixed_with_nothing_fixed_is_an_error_that_says_how(capsys: pyte
 
 
 def test_cli_fixed_types_excludes_the_base(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    args = ["--axis", "z", "--bins", "10", "--kernel", "heaviside", "--fields", "n", "-q"]
+    args = ["--axis", "z", "--bins", "10", "--range", "-0.002", "0.8", "--kernel", "heaviside", "--fields", "n", "-q"]
     rc, _, err = _cli(["profile", LIG, "-o", tmp_path / "all.csv", *args], capsys)
     assert rc == 0, err
     rc, _, err = _cli(["profile", LIG, "-o", tmp_path / "free.csv", *args, "--exclude-fixed", "--fixed-types", "2"],

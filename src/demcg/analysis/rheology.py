@@ -68,7 +68,8 @@ from scipy.spatial import cKDTree
 from ..errors import ParameterError
 from ..fields import Fields
 from ..fields.vocab import UNITS, in_plane_axes
-from ..series import Consumer, Job, SeriesInfo, TimeAverager, Welford
+from ..series import Consumer, Job, SeriesInfo, TimeAverager, Welford, worst_force_check
+from ..series.stationarity import Drift, checked_metadata
 
 if TYPE_CHECKING:
     import xarray
@@ -686,6 +687,7 @@ class RheologySums(Consumer):
         self.average: TimeAverager | None = None
         self.gradients: GradientSums | None = None
         self.moments = Welford()
+        self.drift = Drift()
 
     def prepare(self, info: SeriesInfo, job: Job) -> None:
         self.info, self.mesh = info, job.mesh
@@ -696,12 +698,15 @@ class RheologySums(Consumer):
         assert self.average is not None
         sums = job.deposit(snap)
         self.average.add(sums, snap.time, dim=snap.dim)
+        self.drift.add(snap)
         g = gradient_sums(snap, job.mesh, job.kernel) if self.analytic else None
         if g is not None:
             self.gradients = g if self.gradients is None else self.gradients + g
         one = Fields(sums, job.mesh, times=(snap.time,), dim=snap.dim, empty_axis=snap.empty_axis, **self.fields_kw)
         r = rheology_arrays(one, gradients=g, d=self.d, rho_p=self.rho_p)
         self.moments.add({k: r[k] for k in ("gamma_dot", "I", "mu")})
+        if self.info is not None:  # the average's force check: the worst of its snapshots'
+            self.info.metadata.update(worst_force_check(self.info.metadata, job.metadata(snap)))
         return ()
 
     def result(self) -> RheologyFields:
@@ -712,7 +717,7 @@ class RheologySums(Consumer):
         n = avg.n
         return RheologyFields(avg.mean_sums(), mesh, times=avg.times, dim=avg.dim, empty_axis=avg.empty_axis,
                               n_snapshots=n, se=avg.standard_errors() if n > 1 else {},
-                              metadata=dict(info.metadata), **self.fields_kw,
+                              metadata={**info.metadata, **checked_metadata(self.drift, 4)}, **self.fields_kw,
                               gradients=None if self.gradients is None else self.gradients.scaled(1.0 / n),
                               rheology_se=self.moments.standard_errors() if n > 1 else {})
 

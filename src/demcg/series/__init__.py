@@ -37,10 +37,13 @@ from .loop import (
     Skipped,
     check_support_and_overlap,
     fixed_particles_label,
+    force_check_metadata,
     snapshot_metadata,
+    worst_force_check,
 )
 from .runner import prefetched, progress_bar, run
 from .schedulers import SCHEDULERS, check_scheduler, is_serial, open_scheduler
+from .stationarity import checked_metadata
 
 if TYPE_CHECKING:
     from ..meshes import MeshBase
@@ -50,7 +53,8 @@ __all__ = [
     "run", "Consumer", "Job", "SeriesInfo", "Skipped", "EachSnapshot", "TimeAverage", "TimeSmoothing",
     "TimeAverager", "TimeSmoother", "SmoothedSums", "Welford", "time_average", "prefetched", "progress_bar",
     "check_support_and_overlap", "snapshot_metadata", "fixed_particles_label", "SCHEDULERS", "check_scheduler",
-    "is_serial", "open_scheduler", "deposit", "deposit_blocks", "split_snapshot",
+    "is_serial", "open_scheduler", "deposit", "deposit_blocks", "split_snapshot", "force_check_metadata",
+    "worst_force_check",
 ]
 
 
@@ -70,4 +74,4 @@ def time_average(snapshots: Iterable[Snapshot], mesh: MeshBase, kernel: Any, *, 
         pass
     if avg.average is None or avg.info is None:  # pragma: no cover - run() refuses an empty series
         raise ParameterError("no snapshots to coarse-grain (the series is empty)")
-    return avg.average, dict(avg.info.metadata)
+    return avg.average, {**avg.info.metadata, **checked_metadata(avg.drift)}

@@ -22,6 +22,13 @@ cannot be explained by the written precision: a parcel that needs its ``f``/``to
 :data:`SLACK_MAX` units of their last written digit, or a position moved by more than :data:`SHIFT_MAX` units
 of its last digit, or a contact force by more than :data:`FORCE_MAX` times its expected error.
 
+Why the positions are unknowns too (measured on the hopper tutorial's 3300 parcels at 6 digits): the linear
+problem of the contact forces alone at the written positions (one sparse KKT solve) has 8739 force unknowns
+for 15312 sums: it cannot meet them (relative residual 1.3e-5, the torque sums need the lever arms of the
+true positions) and leaves the forces 2.9e-2 of max|F| off the 15-digit truth (plain recovery: 7.1e-2),
+short of the 10x target. One linearised step with the positions at the final weights diverges (moves of
+480 digits). The staged Gauss-Newton gets 1.2e-4 in 16 factorisations (6 s of CPU time).
+
 The pair model used for the position derivatives is :func:`.forces.pair_force_jacobian` (OpenFOAM's, with
 the sliding direction frozen). Wall forces do not depend on the parcel positions (OpenFOAM writes the
 contact vector ``pRel`` itself); they change only by their own correction.
@@ -48,6 +55,8 @@ SLACK_MAX = 1000.0  #: largest accepted change of a written f / torque component
 SHIFT_MAX = 20.0  #: largest accepted position change [units of the position's last written digit]
 FORCE_MAX = 200.0  #: largest accepted contact-force correction [expected errors]
 MAX_ITER = 15
+GAIN_MIN = 1e-4  #: a Gauss-Newton stage stops when a step lowers the objective by less than this fraction
+NEAR = 1e-2  #: ... or when a rejected step lands within this fraction above it
 RESID_MAX = 1e-12  #: largest accepted relative residual of the constraints
 REG = 1e-13  # relative shift of the Jacobi-scaled normal equations
 SQRT12 = float(np.sqrt(12.0))
@@ -165,7 +174,10 @@ def _min_norm(blocks: list[sp.csr_matrix], r: FloatArray) -> tuple[list[FloatArr
     # a tiny shift keeps the factor regular where the data constrain a combination far more tightly than
     # the model can reach (e.g. round-off-level components); the refinement then restores the rest
     try:
-        lu = spl.splu((D @ G @ D + REG * sp.identity(G.shape[0])).tocsc())
+        # G is symmetric positive definite: SuperLU's symmetric mode (minimum degree on G, diagonal pivots)
+        # fills in 2.5x less than its default column ordering and factors 3x faster
+        lu = spl.splu((D @ G @ D + REG * sp.identity(G.shape[0])).tocsc(), permc_spec="MMD_AT_PLUS_A",
+                      diag_pivot_thresh=0.0, options={"SymmetricMode": True})
     except RuntimeError:  # exactly singular
         return [np.zeros(m.shape[1]) for m in blocks], float("inf")
     y = ds * lu.solve(ds * r)
@@ -225,11 +237,15 @@ def _gauss_newton(pb: Problem, st: _State, max_iter: int = MAX_ITER) -> tuple[_S
         if cand.phi < st.phi:
             gain = (st.phi - cand.phi) / max(st.phi, 1e-300)
             st, lam, steps = cand, max(lam / 10.0, 1e-12), steps + 1
-            if change < 1e-9 or gain < 1e-12:
+            if change < 1e-9 or gain < GAIN_MIN:
                 break
         else:
+            # converged: the step lands within NEAR of the objective (J leaves out how B and the sliding
+            # direction move with x, so the Gauss-Newton fixed point sits that close to the minimum and
+            # further damped steps only creep towards it); or this stage's weights cannot be met at all
+            near = np.isfinite(cand.phi) and cand.phi <= (1.0 + NEAR) * st.phi
             lam *= 10.0
-            if lam > 1e10 or change < 1e-9:
+            if lam > 1e10 or change < 1e-9 or near or not np.isfinite(st.phi):
                 break
     return st, steps
 
