@@ -126,14 +126,14 @@ def test_series_knows_its_case_and_iterates_once() -> None:
     assert [r.time for r in rest] == pytest.approx([4.75, 5.0], rel=1e-9)
     assert list(s) == [] and next(s, None) is None and len(s) == 0  # one pass, like a generator
     assert_same(s.read(4.75), rest[0])  # any time again, whatever the iteration's state
-    with pytest.raises(InputError, match="does not exist"):
+    with pytest.raises(InputError, match="time 4.25 is not one of this series' times; nearest: 4.5"):
         s.read(4.25)  # not one of the selected times
 
 
 def test_series_checks_path_and_times_when_made(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="no such file"):
         demcg.read_series(tmp_path / "nothing_here", "all")
-    with pytest.raises(InputError, match="time 99 does not exist"):
+    with pytest.raises(InputError, match="time 99 is not an output time"):
         demcg.read_series(DEMO, "99")
     with pytest.raises(InputError, match="not a recognised DEM output"):
         demcg.read_series(tmp_path, "all")

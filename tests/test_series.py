@@ -124,13 +124,15 @@ def test_every_call_checks_each_snapshot_against_the_mesh() -> None:
     for call in calls:
         with pytest.raises(ParameterError, match="does not overlap"):
             call()
-    near = [two_particles(0.0), two_particles(1.0)]
-    assert demcg.coarse_grain(near, mesh, k).n_snapshots == 2
+    near = [two_particles(0.0), two_particles(1.0)]  # y = 0.05, the cell centres' y 0.025 and 0.075:
+    assert demcg.coarse_grain(near, mesh, Gaussian(0.01)).n_snapshots == 2  # a kernel that reaches them
+    with pytest.raises(ParameterError, match="along y"):  # the support 0.012 m does not (every field 0)
+        demcg.coarse_grain(near, mesh, k)
 
 
 def test_mixed_dimensions_and_non_snapshots_are_refused() -> None:
     """Synthetic: a 2-D snapshot after a 3-D one; a string in the series; an empty series."""
-    grid = UniformGrid([0, 0, 0], [0.1, 0.1, 0.1], (4, 4, 1), average="z")
+    grid = UniformGrid([0, 0, 0], [0.1, 0.1, 0.1], (4, 5, 1), average="z")  # a y centre at the particles'
     k = Gaussian(0.004)
     mixed = [two_particles(0.0), two_particles(1.0, dim=2)]
     with pytest.raises(ParameterError, match="cannot average a 2-D snapshot with 3-D ones"):
@@ -150,13 +152,13 @@ def test_mixed_dimensions_and_non_snapshots_are_refused() -> None:
 
 # ------------------------------------------------------------------------------------------ metadata
 def test_the_same_metadata_from_every_call() -> None:
-    """The first snapshot's source and format, and how fixed particles were treated (rheology had no
-    fixed_particles before the series loop); the reader's force check: the snapshot's, or the worst of an
-    average's snapshots."""
+    """The first snapshot's source, format and unit system, and how fixed particles were treated (rheology
+    had no fixed_particles before the series loop); the reader's force check: the snapshot's, or the worst of
+    an average's snapshots."""
     grid = UniformGrid([0, 0, 0], [0.05, 0.15, 0.015], (1, 30, 1), average=("x", "z"))
     k = Gaussian(0.0025, cutoff=5.0)
     first = demcg.read(DEMO, "first")
-    want = {"source": first.source, "format": "openfoam", "fixed_particles": "particles"}
+    want = {"source": first.source, "format": "openfoam", "fixed_particles": "particles", "unit_system": "si"}
     avg = demcg.coarse_grain(demcg.read_series(DEMO, "all"), grid, k)
     sm = next(demcg.time_smooth(demcg.read_series(DEMO, "all"), grid, k, 0.3))
     rh = coarse_grain_rheology(demcg.read_series(DEMO, "all"), grid, k)

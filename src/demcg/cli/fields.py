@@ -23,6 +23,10 @@ from .options import (
     bins_option,
     contacts_option,
     cutoff_option,
+    fixed_group_option,
+    fixed_reader_options,
+    fixed_speed_option,
+    fixed_types_option,
     kernel_option,
     mode_option,
     output_option,
@@ -316,7 +320,8 @@ _SMOOTH_HELP = ("Smooth in time with a Gaussian of this standard deviation in s 
 _EVERY_HELP = ("With --time-smooth: output every DT s from the first selected time (default: at the selected "
                "snapshot times).")
 _FIXED_HELP = ("Fixed particles (e.g. a MercuryDPM rough base) as a boundary, as MercuryCG: out of the particle "
-               "fields, their contacts count as wall contacts (uniform grids only).")
+               "fields, their contacts count as wall contacts (uniform grids only). Which are fixed: MercuryDPM's "
+               "invMass 0, else --fixed-types/--fixed-group/--fixed-max-speed; none found is an error.")
 
 
 def fields_command(
@@ -343,6 +348,9 @@ def fields_command(
     resume: bool = typer.Option(False, "--resume", help=_RESUME_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
+    fixed_types: str | None = fixed_types_option(),
+    fixed_group: str | None = fixed_group_option(),
+    fixed_max_speed: float | None = fixed_speed_option(),
     time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
     reconcile: str | None = reconcile_option(),
@@ -380,8 +388,8 @@ def fields_command(
 
         raise InputError(mesh, "no such mesh file")
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)  # validate options early
-
-    ropts = reader_options(case, reconcile)
+    ropts = {**fixed_reader_options(case, fixed_types, fixed_group, fixed_max_speed),
+             **reader_options(case, reconcile)}
     first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if counts is not None:
@@ -544,6 +552,9 @@ def profile_command(
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
+    fixed_types: str | None = fixed_types_option(),
+    fixed_group: str | None = fixed_group_option(),
+    fixed_max_speed: float | None = fixed_speed_option(),
     time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
     plot: Path | None = typer.Option(None, "--plot", help="Also draw one column as a PNG: the profile (with its "
@@ -579,8 +590,8 @@ def profile_command(
             check_plot_column(plot_field, names)
         check_target(plot)
     check_target(output)
-
-    ropts = reader_options(case, reconcile)
+    ropts = {**fixed_reader_options(case, fixed_types, fixed_group, fixed_max_speed),
+             **reader_options(case, reconcile)}
     first, series = _peek(readers.read_series(case, times, **ropts), case)
     w = parse_width(width, first)
     kern = make_kernel(kernel, w, cutoff, mode)

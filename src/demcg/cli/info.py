@@ -10,25 +10,40 @@ from typing import Any
 import typer
 
 from ..errors import ParameterError
-from .options import json_option, reconcile_option, times_option
+from .options import (
+    fixed_group_option,
+    fixed_reader_options,
+    fixed_speed_option,
+    fixed_types_option,
+    json_option,
+    reconcile_option,
+    times_option,
+)
+
+#: the programs that write what the readers read, by ``Snapshot.format``
+PROGRAMS = {"openfoam": "OpenFOAM", "lammps": "LAMMPS", "liggghts": "LIGGGHTS", "mercury": "MercuryDPM",
+            "vtk": "a VTK writer (LIGGGHTS dump custom/vtk, ParaView, ...)"}
 
 
 def _fmt_times(times: list[float]) -> str:
+    """The output times as written (12 significant digits: what ``--times`` matches)."""
     if len(times) > 8:
-        return ", ".join(f"{t:g}" for t in times[:3]) + f", ... ({len(times)} times), " + ", ".join(
-            f"{t:g}" for t in times[-3:])
-    return ", ".join(f"{t:g}" for t in times)
+        return ", ".join(f"{t:.12g}" for t in times[:3]) + f", ... ({len(times)} times), " + ", ".join(
+            f"{t:.12g}" for t in times[-3:])
+    return ", ".join(f"{t:.12g}" for t in times)
 
 
 def gather(path: Path, time: str = "latest", cloud: str | None = None, check_forces: bool = False,
-           nsub: int | None = None, reconcile: str | None = None) -> dict[str, Any]:
-    """The facts ``demcg info`` prints, as a JSON-serialisable dict (``reconcile``: None reads the forces
-    without reconciling them; with ``check_forces`` the reconciliation is then reported too)."""
+           nsub: int | None = None, reconcile: str | None = None,
+           reader_options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The facts ``demcg info`` prints, as a JSON-serialisable dict (``program``: who wrote the data, from
+    the snapshots' ``format``; ``fixed`` per time: the particles marked fixed; ``reconcile``: None reads the
+    forces without reconciling them; with ``check_forces`` the reconciliation is then reported too)."""
     from ..readers import _module, detect_format, select_times
 
     fmt = detect_format(path)
     mod = _module(fmt)
-    opts: dict[str, Any] = {}
+    opts: dict[str, Any] = dict(reader_options or {})
     if fmt == "openfoam":
         opts["cloud"] = cloud
     elif cloud is not None or nsub is not None or reconcile is not None:
@@ -47,19 +62,20 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
         s = snap.summary()
         row = {"time": s["time"], "particles": s["particles"], "pair_contacts": s["pair_contacts"],
                "wall_contacts": s["wall_contacts"], "diameter_min": s["diameter_min"],
-               "diameter_max": s["diameter_max"]}
+               "diameter_max": s["diameter_max"], "fixed": int(snap.particles.fixed.sum()),
+               "fixed_by": snap.metadata.get("fixed_by")}
         if snap.metadata.get("force_balance") not in (None, "unchecked"):  # LAMMPS/LIGGGHTS: dumped f vs contacts
             row["force_balance"] = snap.metadata["force_balance"]
             row["force_balance_error"] = snap.metadata["force_balance_error"]
         if snap.metadata.get("time_unit") == "timestep":
             info["time_unit"] = "step"
-        if isinstance(snap.metadata.get("unit_system"), str):
-            info["unit_system"] = snap.metadata["unit_system"]
         if "nSub" in snap.metadata:
             row["nsub"] = snap.metadata["nSub"]
             row["nsub_source"] = snap.metadata.get("nSub_source")
         per_time.append(row)
-        info.update({"bounds": s["bounds"], "periodic": s["periodic"], "dim": s["dim"],
+        info.update({"program": snap.format, "program_from": snap.metadata.get("program_from"),
+                     "unit_system": snap.metadata.get("unit_system", "si"), "units": snap.metadata.get("units"),
+                     "bounds": s["bounds"], "periodic": s["periodic"], "dim": s["dim"],
                      "empty_axis": snap.empty_axis, "walls": list(snap.wall_names)})
     info["selected"] = per_time
     if check_forces:
@@ -81,11 +97,11 @@ def gather(path: Path, time: str = "latest", cloud: str | None = None, check_for
     return info
 
 
-def _unit(info: dict[str, Any], dims: tuple[int, int, int]) -> str:
-    """The unit of ``dims`` (mass, length, time exponents) in the run's unit system (SI when unknown)."""
+def _unit(dimensions: tuple[int, int, int], system: str) -> str:
+    """The unit of ``dimensions`` in ``system``, short: ``m``, ``cm``, ``L`` (lj), ..."""
     from ..fields.vocab import unit_label
 
-    return unit_label(dims, str(info.get("unit_system") or "si"))
+    return unit_label(dimensions, system).split(" (")[0]
 
 
 def _print(info: dict[str, Any]) -> None:
@@ -95,17 +111,16 @@ def _print(info: dict[str, Any]) -> None:
 
     con = Console()
     axes = "xyz"
-    length = _unit(info, (0, 1, 0))
-    if info.get("unit_system", "si") != "si":
-        head_units = f"{info['unit_system']} (quantities in the run's own units)"
-    else:
-        head_units = None
+    system = str(info.get("unit_system") or "si")
+    length = _unit((0, 1, 0), system)  # the run's own units: never "m" for an lj or dimensionless run
     head = Table(show_header=False, box=None)
     head.add_row("path", info["path"])
     head.add_row("format", info["format"] + (f" (cloud {info['cloud']})" if "cloud" in info else ""))
+    if "program" in info:
+        by = PROGRAMS.get(info["program"], info["program"])
+        head.add_row("written by", by + (f" (told by {escape(info['program_from'])})" if info.get("program_from") else ""))
+        head.add_row("unit system", escape(str(info.get("units") or info["unit_system"])))
     head.add_row("output times", _fmt_times(info["times"]))
-    if head_units:
-        head.add_row("units", head_units)
     if "bounds" in info:
         lo, hi = info["bounds"]
         head.add_row("domain", "  ".join(f"{axes[k]}: [{lo[k]:.6g}, {hi[k]:.6g}] {length}" for k in range(3)))
@@ -116,10 +131,13 @@ def _print(info: dict[str, Any]) -> None:
         head.add_row("dimension", dim)
         if info.get("walls"):
             head.add_row("walls", ", ".join(info["walls"]))
+    fixed = [r for r in info["selected"] if r["fixed"]]
+    if fixed:
+        head.add_row("fixed particles", f"{fixed[-1]['fixed']} ({fixed[-1]['fixed_by']})")
     con.print(head)
     tab = Table(title="selected times")
     balance = any("force_balance" in r for r in info["selected"])
-    tcol = "step (no dt known)" if info.get("time_unit") == "step" else f"time [{_unit(info, (0, 0, 1))}]"
+    tcol = "step (no dt known)" if info.get("time_unit") == "step" else f"time [{_unit((0, 0, 1), system)}]"
     for col in (tcol, "particles", "pair contacts", "wall contacts", f"d min [{length}]", f"d max [{length}]",
                 "nSub") + (
             ("balance",) if balance else ()):
@@ -168,11 +186,16 @@ def info(
     check_forces: bool = typer.Option(False, "--check-forces",
                                       help="OpenFOAM: compare the recovered contact forces with the stored f."),
     nsub: int | None = typer.Option(None, "--nsub", help="OpenFOAM: collision sub-cycles (default: from the log)."),
+    fixed_types: str | None = fixed_types_option(),
+    fixed_group: str | None = fixed_group_option(),
+    fixed_max_speed: float | None = fixed_speed_option(),
     reconcile: str | None = reconcile_option(),
     as_json: bool = json_option(),
 ) -> None:
-    """Show what a DEM output holds: format, times, counts, diameters, domain, periodicity, 2-D/3-D."""
-    data = gather(path, times, cloud, check_forces, nsub, reconcile)
+    """Show what a DEM output holds: format, the program that wrote it, times, counts, diameters, domain,
+    periodicity, 2-D/3-D, unit system, fixed particles."""
+    data = gather(path, times, cloud, check_forces, nsub, reconcile,
+                  fixed_reader_options(path, fixed_types, fixed_group, fixed_max_speed))
     if as_json:
         typer.echo(json.dumps(data, indent=2))
     else:

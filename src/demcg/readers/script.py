@@ -34,8 +34,15 @@ class Script:
     gravity: FloatArray | None = None
     program: str | None = None
     boundary: tuple[str, str, str] | None = None
-    #: the ``units`` command's style (lj, real, metal, si, cgs, electron, micro, nano); None if none was read
+    #: ``group NAME style args...`` commands: NAME -> the [style, args...] of each (they add up)
+    groups: dict[str, list[list[str]]] = field(default_factory=dict)
+    #: the ``units`` command's style (lj, real, metal, si, cgs, electron, micro, nano); in a log or input script
+    #: of a run without one, LAMMPS's default ``lj``; ``None`` when no file was read
     units: str | None = None
+    #: where :attr:`units` comes from, in words (the file, or the log without a units command)
+    units_from: str | None = None
+    #: the file that says :attr:`units`
+    units_file: Path | None = None
 
 
 def script_candidates(folder: Path) -> list[Path]:
@@ -72,6 +79,7 @@ def parse_script(files: Sequence[Path]) -> Script:
             elif first.startswith("LAMMPS"):
                 sc.program = "lammps"
         text = re.sub(r"&\s*\n", " ", text)
+        units_before = sc.units
         dts: list[float] = []
         for raw in text.splitlines():
             line = raw.split("#", 1)[0].strip()
@@ -84,6 +92,10 @@ def parse_script(files: Sequence[Path]) -> Script:
         if dts and sc.dt is None:
             sc.dt = dts[-1]
             sc.dt_values = dts
+        if sc.units is not None and units_before is None:
+            sc.units_from, sc.units_file = f"the units command of {f.name}", f
+        elif sc.units is None and (sc.computes or sc.fixes or dts):  # a run's log or input without units
+            sc.units, sc.units_from, sc.units_file = "lj", f"LAMMPS's default: no units command in {f.name}", f
         if sc.computes or sc.fixes or sc.dt is not None:
             break  # the first useful file (a log, when there is one) is the whole story
     if sc.program is None and any(a[1:2] == ["pair/gran/local"] for a in sc.computes.values()):
@@ -103,7 +115,9 @@ def _command(sc: Script, w: list[str], dts: list[float]) -> None:
             g = _gravity(w[4:])
             if g is not None and np.all(np.isfinite(g)):
                 sc.gravity = g
-    elif w[0] == "units" and len(w) >= 2:
+    elif w[0] == "group" and len(w) >= 3:
+        sc.groups.setdefault(w[1], []).append(w[2:])
+    elif w[0] == "units" and len(w) >= 2 and sc.units is None:
         sc.units = w[1].lower()
     elif w[0] == "boundary" and len(w) >= 4:
         sc.boundary = (w[1], w[2], w[3])

@@ -24,6 +24,7 @@ import numpy as np
 
 from .. import interrupt
 from ..errors import ParameterError
+from ..meshes.reach import check_mesh_reach
 from ..snapshot import Snapshot
 from .blocks import deposit, mesh_deposit
 
@@ -76,13 +77,17 @@ def worst_force_check(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
 
 
 def snapshot_metadata(snap: Snapshot, exclude_fixed: bool) -> dict[str, Any]:
-    """The metadata a snapshot gives its fields: source, format, how fixed particles were treated, the
-    reader's :data:`CARRIED` keys it has and its force check (:func:`force_check_metadata`); a new dict, no
-    reference to the snapshot."""
+    """The metadata a snapshot gives its fields: source, format, how fixed particles were treated and found
+    (``fixed_by``), the unit system (``unit_system``, which labels every output; SI when the reader says
+    none), the reader's other :data:`CARRIED` keys it has and its force check (:func:`force_check_metadata`);
+    a new dict, no reference to the snapshot."""
     out: dict[str, Any] = {"source": snap.source, "format": snap.format,
                            "fixed_particles": fixed_particles_label(exclude_fixed)}
     meta = snap.metadata or {}
     out.update({k: meta[k] for k in CARRIED if isinstance(meta.get(k), str | int | float)})
+    out.setdefault("unit_system", "si")
+    if meta.get("fixed_by") is not None:
+        out["fixed_by"] = str(meta["fixed_by"])
     out.update(force_check_metadata(meta))
     if snap.atom_stress is not None:  # what the sigma_atom field is made of (Fields refuses it otherwise)
         out["atom_stress"] = str(meta.get("atom_stress_terms") or "Snapshot.atom_stress")
@@ -102,7 +107,9 @@ def check_support_and_overlap(mesh: Any, snap: Snapshot, kernel: Any, bounds: np
 
     * the kernel support is wider than a periodic length along an axis the mesh resolves (the engines
       add the images one period away, no further; :class:`~demcg.meshes.uniform.UniformGrid` needs half of it);
-    * no particle lies within the kernel support of the mesh's bounding box (non-periodic axes).
+    * no particle or contact lies within the kernel support of the mesh's bounding box (non-periodic axes),
+      or none is within the kernel's reach of its evaluation points (every field would be zero; see
+      :func:`demcg.meshes.reach.check_mesh_reach`).
 
     :class:`~demcg.meshes.uniform.UniformGrid` does the same checks itself; this covers every other mesh.
     ``bounds`` is the mesh's bounding box (:func:`mesh_bounds`, computed here when not given).
@@ -117,24 +124,7 @@ def check_support_and_overlap(mesh: Any, snap: Snapshot, kernel: Any, bounds: np
         if snap.periodic[k] and not avg[k] and c > float(snap.period[k]):
             raise ParameterError(f"kernel support {c:g} m is wider than the periodic length along "
                                  f"{'xyz'[k]} ({float(snap.period[k]):g} m)")
-    x = snap.particles.position
-    if x.shape[0] == 0:
-        return
-    b = mesh_bounds(mesh) if bounds is None else bounds
-    if b is None:
-        return
-    inside = np.ones(x.shape[0], bool)
-    for k in range(3):
-        if avg[k] or (snap.dim == 2 and snap.empty_axis == k):
-            continue
-        if snap.periodic[k]:  # images: the mesh must overlap the periodic domain
-            if b[k, 1] + c < snap.lower[k] or b[k, 0] - c > snap.upper[k]:
-                inside[:] = False
-            continue
-        inside &= (x[:, k] >= b[k, 0] - c) & (x[:, k] <= b[k, 1] + c)
-    if not inside.any():
-        raise ParameterError(f"the mesh (bounds {b[:, 0].tolist()} to {b[:, 1].tolist()} m) does not overlap "
-                             "the particles")
+    check_mesh_reach(mesh, snap, kernel, mesh_bounds(mesh) if bounds is None else bounds)
 
 
 @dataclass

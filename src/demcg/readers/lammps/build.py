@@ -13,8 +13,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import InputError
+from ...errors import InputError, ParameterError
+from ...fields.vocab import UNIT_SYSTEMS
 from ...snapshot import Contacts, Particles, Snapshot, Walls, minimum_image
+from ..fixed import fixed_mask
 from ..script import Script
 from .balance import check_balance, missing_walls, zero_force_rows
 from .columns import PARTICLE_NAMES, local_schema, wall_fix_columns
@@ -38,14 +40,15 @@ def build(block: DumpBlock, ser: DumpSeries, loc: LocalIndex, opts: dict[str, An
     pos = _positions(c)
     diam, mass, rho = _size_and_mass(c, opts)
     vel, om = _motion(c, mass, diam, notes)
-    types, fixed = _types_and_fixed(c, opts)
+    types, fixed, fixed_by = _types_and_fixed(c, ids, vel, ser, opts)
     # sort rows by id so that indices are stable across snapshots
     order = _id_order(ids, block)
     rows = _IdRows(ids[order], block)
     particles = Particles(rows.ids, pos[order], vel[order], om[order], diam[order], mass[order], rho[order],
                           fixed[order])
     meta = _time_meta(block, ser, types[order], notes)
-    meta["unit_system"] = _unit_system(ser.script)
+    if fixed_by is not None:
+        meta["fixed_by"] = fixed_by
     per_atom_walls = _per_atom_meta(c, order, ser.script, meta)
     lo, hi, periodic = block.lo, block.hi, block.periodic
 
@@ -76,8 +79,8 @@ def build(block: DumpBlock, ser: DumpSeries, loc: LocalIndex, opts: dict[str, An
         walls, wall_names = _walls_per_atom(per_atom_walls, c.data[order], particles, lo, hi, periodic)
     if notes:
         meta["notes"] = notes
-    program = ser.script.program or ("liggghts" if cblock is not None and len(cblock.columns) == 16
-                                     else "lammps")
+    program, meta["program_from"] = _program(block, cblock, ser)
+    meta["unit_system"], meta["units"] = _unit_system(block, ser, opts)
     gravity = opts.get("gravity")
     g = np.asarray(gravity, float).reshape(3) if gravity is not None else ser.script.gravity
     absent = None if loc.opts.get("walls") is False else missing_walls(
@@ -93,6 +96,44 @@ def build(block: DumpBlock, ser: DumpSeries, loc: LocalIndex, opts: dict[str, An
                     format=program, wall_names=tuple(wall_names), metadata=meta,
                     atom_stress=_atom_stress(meta, ser.script))
     return snap.validate()
+
+
+def _program(block: DumpBlock, cblock: DumpBlock | None, ser: DumpSeries) -> tuple[str, str]:
+    """Which program wrote the dump ("lammps" or "liggghts") and how that is known, in words."""
+    sc = ser.script
+    if sc.program is not None and sc.files:
+        return sc.program, f"the log / input script {sc.files[0].name}"
+    if cblock is not None and len(cblock.columns) == 16:
+        return "liggghts", "the 16 columns of a compute pair/gran/local dump"
+    if block.units is not None:
+        return "lammps", "the dump's ITEM: UNITS (LIGGGHTS does not write it)"
+    if block.full_precision_box:
+        return "lammps", "the dump's box bounds written as %-1.16e (LAMMPS; LIGGGHTS writes %g)"
+    return "liggghts", "the dump's box bounds written as %g (LIGGGHTS; current LAMMPS writes %-1.16e)"
+
+
+def _unit_system(block: DumpBlock, ser: DumpSeries, opts: dict[str, Any]) -> tuple[str, str]:
+    """The run's unit system (LAMMPS ``units`` style: si, cgs, lj, real, metal, micro, nano, electron) and
+    where it comes from: ``unit_system=``, the dump's ITEM: UNITS, the log's / input's ``units`` command (a
+    log without one: LAMMPS's default lj), else SI assumed (said so)."""
+    given = opts.get("unit_system")
+    system, how = None, ""
+    if given is not None:
+        system, how = str(given).lower(), "given (unit_system=)"
+    elif block.units is not None:
+        system, how = block.units, "the dump's ITEM: UNITS"
+    elif ser.script.units is not None:
+        system, how = ser.script.units, str(ser.script.units_from)
+    if system is None:
+        return "si", "si assumed: no log or input script with a units command next to the dumps (unit_system= says)"
+    if (system not in UNIT_SYSTEMS or system == "dimensionless") and given is None:
+        culprit = block.path if block.units is not None else (ser.script.units_file or block.path)
+        raise InputError(culprit, f"unknown LAMMPS unit system {system!r} ({how}); known: "
+                                     f"{', '.join(k for k in UNIT_SYSTEMS if k != 'dimensionless')}")
+    if system not in UNIT_SYSTEMS or system == "dimensionless":
+        raise ParameterError(f"unknown LAMMPS unit system {system!r} ({how}); known: "
+                             f"{', '.join(k for k in UNIT_SYSTEMS if k != 'dimensionless')}")
+    return system, f"{system} ({how})"
 
 
 # ----------------------------------------------------------------------------------------- particles
@@ -208,18 +249,16 @@ def _motion(c: _Columns, mass: FloatArray, diam: FloatArray, notes: list[str]) -
     return vel, om
 
 
-def _types_and_fixed(c: _Columns, opts: dict[str, Any]) -> tuple[IntArray, NDArray[np.bool_]]:
-    """Atom types (1 if absent) and the fixed flags of ``fixed_types=``."""
+def _types_and_fixed(c: _Columns, ids: IntArray, vel: FloatArray, ser: DumpSeries, opts: dict[str, Any]
+                     ) -> tuple[IntArray, NDArray[np.bool_], str | None]:
+    """Atom types (1 if absent), the fixed flags of ``fixed_types=`` / ``fixed_group=`` / ``fixed_max_speed=``
+    and how they were found (see :mod:`demcg.readers.fixed`)."""
     n = c.block.n
     types = c.col("type").astype(np.int64) if "type" in c else np.ones(n, np.int64)
-    fixed = np.zeros(n, bool)
-    if opts.get("fixed_types") is not None:
-        ft = opts["fixed_types"]
-        ft = [ft] if isinstance(ft, int | np.integer) else list(ft)
-        if "type" not in c:
-            raise c.missing("the atom type (needed by fixed_types)")
-        fixed = np.isin(types, np.asarray(ft, np.int64))
-    return types, fixed
+    has_v = all(a in c for a in ("vx", "vy", "vz"))
+    fixed, how = fixed_mask(opts, n, types=types if "type" in c else None, ids=ids, velocity=vel if has_v else None,
+                            groups=ser.script.groups)
+    return types, fixed, how
 
 
 def _id_order(ids: IntArray, block: DumpBlock) -> IntArray:
@@ -286,14 +325,6 @@ def _per_atom_meta(c: _Columns, order: IntArray, script: Script,
                 s6 = np.column_stack([data[order, c.colidx[nm]] for nm in names])
                 meta.setdefault("atom_stress", {})[cid] = _sym(s6)
     return per_atom_walls
-
-
-def _unit_system(script: Script) -> str:
-    """The run's unit system: the log/input's ``units`` command; LAMMPS's default ``lj`` for a log/input without
-    one; ``si`` (assumed, as for the documented runs) when no log/input was found."""
-    if script.units is not None:
-        return script.units
-    return "lj" if script.files and (script.computes or script.fixes or script.dt is not None) else "si"
 
 
 def _atom_stress(meta: dict[str, Any], script: Script) -> FloatArray | None:

@@ -65,6 +65,8 @@ class RawCloud:
     wall_prel: FloatArray
     wall_xi: FloatArray
     nbytes: int = 0
+    #: optional cloud files that are absent (``angularMomentum``: omega = 0, allowed without collision records)
+    missing: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -134,7 +136,7 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
         return {"x": z3, "n": 0, "orig_id": zi, "orig_proc": zi, "d": np.zeros(0), "rho": np.zeros(0),
                 "n_particle": np.zeros(0), "U": z3, "L": z3, "f": z3, "torque": z3, "pair_counts": zi,
                 "pair_proc": zi, "pair_id": zi, "pair_xi": z3, "wall_counts": zi, "wall_prel": z3,
-                "wall_xi": z3, "nbytes": 0}
+                "wall_xi": z3, "nbytes": 0, "missing": ()}
     if exists(cdir / "positions"):
         x, _ = _cloud_file(cdir / "positions", 4, counter)
     elif exists(cdir / "coordinates"):
@@ -225,7 +227,22 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
         out["wall_prel"] = np.zeros((0, 3))
         out["wall_xi"] = np.zeros((0, 3))
     out["nbytes"] = counter[0]
+    out["missing"] = _check_angular_momentum(cdir, L is None, out)
     return out
+
+
+def _check_angular_momentum(cdir: Path, missing: bool, out: dict[str, Any]) -> tuple[str, ...]:
+    """A cloud directory without ``angularMomentum``: refused when it holds collision records (their
+    tangential damping forces need the parcels' angular velocities, which would silently be zero);
+    without any record the angular velocities are zero (returns the missing name, for a note)."""
+    if not missing:
+        return ()
+    records = int(out["pair_counts"].sum() + out["wall_counts"].sum())
+    if records:
+        raise InputError(cdir / "angularMomentum", f"file is missing while the cloud has {records} collision "
+                                                   "records: the recovered contact forces need the parcels' angular "
+                                                   "velocities (tangential damping)")
+    return ("angularMomentum",)
 
 
 def _cloud_file(p: Path, width: int, counter: list[int]) -> tuple[FloatArray, NDArray[Any]]:
@@ -335,7 +352,7 @@ def read_raw(case: FoamCase, e: TimeEntry) -> RawCloud:
     return RawCloud(source, orig_id, orig_proc, x, cat("d"), cat("rho"), cat("n_particle"), cat("U"), cat("L"),
                     f, tq, pair_owner.astype(np.int64), pair_other, cat("pair_xi"),
                     np.repeat(np.arange(n), cat("wall_counts")).astype(np.int64), cat("wall_prel"),
-                    cat("wall_xi"), nbytes)
+                    cat("wall_xi"), nbytes, tuple(sorted({m for _, p in parts for m in p["missing"]})))
 
 
 # ---------------------------------------------------------------------------- walls
@@ -559,7 +576,7 @@ def force_check(case: FoamCase, e: TimeEntry, nsub: int | None = None, half_kick
                                          lambda: fit_nsub(case, e, raw, model))
     s, tq = rec.per_parcel(raw)
     s2, tq2 = rec2.per_parcel(raw)
-    return {"time": case.exact_time(e), "name": e.name, "sum": s2, "f": raw.f, "torque_sum": tq2,
+    return {"time": e.value, "name": e.name, "sum": s2, "f": raw.f, "torque_sum": tq2,
             "torque": raw.torque, "rel": _rel_err(s, raw.f),
             "rel_torque": _rel_err(tq, raw.torque) if raw.torque is not None else None,
             "nsub": n, "nsub_source": src, "dt_s": dt_s, "n": raw.n, "meta": meta,
@@ -580,7 +597,8 @@ def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None, reconcile
     bounds = case.bounds
     period = bounds[1] - bounds[0]
     m = raw.mass
-    meta: dict[str, Any] = {"cloud": case.cloud, "time_name": e.name, "decomposed": case.decomposed,
+    meta: dict[str, Any] = {"cloud": case.cloud, "time_name": e.name, "time_value": case.exact_time(e),
+                            "unit_system": "si", "decomposed": case.decomposed,
                             "deltaT": case.delta_t(e), "n_pair_records": int(raw.pair_owner.size)}
     npairs = raw.pair_owner.size + raw.wall_owner.size
     if npairs:
@@ -618,9 +636,11 @@ def to_snapshot(case: FoamCase, e: TimeEntry, nsub: int | None = None, reconcile
             meta.update(no_records(case, e, raw, mode))
         if case.nsub_from_log(e) is not None:
             meta["nSub"] = case.nsub_from_log(e)
+    if "angularMomentum" in raw.missing:
+        meta.setdefault("notes", []).append("no angularMomentum file (and no collision records): angular velocities = 0")
     om = raw.L / np.where(m > 0, 0.1 * m * raw.d**2, 1.0)[:, None]
     particles = Particles(raw.ids, raw.x, raw.U, om, raw.d, m, raw.rho, np.zeros(raw.n, bool))
-    snap = Snapshot(time=case.exact_time(e), particles=particles, contacts=contacts, walls=walls,
+    snap = Snapshot(time=e.value, particles=particles, contacts=contacts, walls=walls,
                     bounds=bounds, periodic=case.periodic, dim=case.dim, empty_axis=case.empty_axis,
                     gravity=case.gravity, source=str(raw.source), format="openfoam",
                     wall_names=tuple(case.wall_patches), metadata=meta)

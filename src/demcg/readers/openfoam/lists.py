@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from ...errors import InputError
 from . import binary as _bin
 from . import walks
+from .nesting import check_field_field, check_flat
 
 __all__ = [
     "FoamListFile",
@@ -376,6 +377,7 @@ def parse_list_body(f: FoamListFile, width: int, labels: bool = False) -> NDArra
     arr = _numbers(f, _STRIP)
     if not np.all(np.isfinite(arr)):
         raise _nonfinite(f)
+    check_flat(f.path, f.body, f.body_line, width, None)  # parentheses and numbers of every entry
     if f.uniform:
         if arr.size != width:
             raise InputError(f.path, f"uniform list value has {arr.size} numbers, expected {width}")
@@ -429,6 +431,7 @@ def parse_field_field_body(f: FoamListFile, width: int, labels: bool = False
     # 'nan' marks a uniform sub-list 'k{v}'; any other nan or inf is bad data
     if np.isinf(tok).any() or int(np.isnan(tok).sum()) != f.body.count(b"{"):
         raise _nonfinite(f)
+    check_field_field(f.path, f.body, f.body_line, width)  # parentheses and the count of every sub-list
     if f.uniform:  # N{k(...)}: one sub-list repeated
         counts1, vals1, err = walks.run(walks.field_field, tok.size, tok, 1, width)
         if err:
