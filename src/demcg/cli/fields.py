@@ -7,10 +7,11 @@ kernel and a mesh from the options and call :func:`demcg.api.coarse_grain`; no p
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import itertools
 import re
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -533,6 +534,72 @@ def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: b
     _echo_removed(removed, quiet)
 
 
+def _default_plot_field(names: Sequence[str], flow: int, plotting: bool) -> str:
+    """The CSV column ``profile --plot`` draws by default: the velocity along the flow, else the first
+    selected field (its first component)."""
+    if "u" in names:
+        return f"u_{AXES[flow]}"
+    if plotting and names[0] != "u":
+        from ..fields.vocab import components
+
+        return names[0] + (f"_{components(names[0])[0][0]}" if components(names[0])[0][0] else "")
+    return names[0]
+
+
+def _check_profile_options(bins: int | None, range_: tuple[float, float] | None, width: str | None, kernel: str,
+                           cutoff: float, mode: str | None, time_smooth: float | None,
+                           smooth_every: float | None) -> None:
+    """``profile``'s options that can be refused before anything is read."""
+    import numpy as np
+
+    if bins is not None and bins <= 0:
+        raise ParameterError(f"--bins must be a positive number of bins, got {bins}")
+    _check_smoothing(time_smooth, smooth_every, [])
+    if range_ is not None and not (np.isfinite(range_[0]) and np.isfinite(range_[1]) and range_[1] > range_[0]):
+        raise ParameterError(f"--range must be LO HI with LO < HI, got {range_[0]:g} {range_[1]:g}")
+    if width is not None and not re.fullmatch(r"\s*[0-9.eE+-]*\s*[dD]\s*", width):
+        parse_width(width)
+    make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Smoothed:
+    """What ``profile --time-smooth`` reads and how: the case, its times, the scheduler, the reader options,
+    the Gaussian width in time [s] and the output spacing [s]."""
+
+    case: Path
+    times: str
+    scheduler: str | None
+    options: dict[str, Any]
+    width: float
+    every: float | None
+
+
+def _profile_smoothed(sm: _Smoothed, first: Snapshot, series: Any, target: Any, kern: Any, kw: dict[str, Any],
+                      layout: Any, output: Path, plot: Path | None, plot_field: str, quiet: bool) -> None:
+    """``profile --time-smooth``: one profile per output time, smoothed in time, in one CSV (and its map)."""
+    import numpy as np
+
+    from ..writers.csv import write_series
+
+    with _scheduled(sm.scheduler, sm.case, sm.times, first, series, sm.options) as (kw["scheduler"], series):
+        outs = _smooth_all(series, target, kern, kw, sm.width, sm.every,
+                           _smoothing_times(sm.case, sm.times, sm.every), quiet)
+    drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
+    outs[0].metadata.update(layout.metadata(first, kern))
+    path = write_series(outs, output)
+    _echo(f"wrote {path} ({layout.bins} bins, {len(outs)} smoothed times, Gaussian width {sm.width:g} s)", quiet)
+    if plot is not None:
+        from ..fields.vocab import unit_label
+        from ..plots import plot_space_time
+
+        png = plot_space_time(plot, [f.times[0] for f in outs], outs[0].mesh.centers()[:, layout.axis],
+                              np.array([d[0] for d in drawn]), axis=AXES[layout.axis], name=plot_field,
+                              units=drawn[0][2], title=f"Gaussian in time, width {sm.width:g} s",
+                              length_unit=outs[0].length_unit, time_unit=unit_label((0, 0, 1), outs[0].unit_system))
+        _echo(f"wrote {png}", quiet)
+
+
 def profile_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
     output: Path = output_option(..., "Output CSV file."),
@@ -568,7 +635,6 @@ def profile_command(
     With several times the profile is their time average, with ``_se`` standard-error columns. With
     ``--time-smooth`` it is one profile per output time in one CSV, a ``time`` column first.
     """
-    import numpy as np
 
     from .. import readers
     from ..api import coarse_grain
@@ -577,14 +643,7 @@ def profile_command(
     check_sign(sign)
     names = check_names(select)
     ax_given = None if axis is None else parse_axis(axis)
-    if bins is not None and bins <= 0:
-        raise ParameterError(f"--bins must be a positive number of bins, got {bins}")
-    _check_smoothing(time_smooth, smooth_every, [])
-    if range_ is not None and not (np.isfinite(range_[0]) and np.isfinite(range_[1]) and range_[1] > range_[0]):
-        raise ParameterError(f"--range must be LO HI with LO < HI, got {range_[0]:g} {range_[1]:g}")
-    if width is not None and not re.fullmatch(r"\s*[0-9.eE+-]*\s*[dD]\s*", width):
-        parse_width(width)
-    make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)
+    _check_profile_options(bins, range_, width, kernel, cutoff, mode, time_smooth, smooth_every)
     if plot is not None:
         if plot_field is not None:
             check_plot_column(plot_field, names)
@@ -600,11 +659,7 @@ def profile_command(
     layout = _layout(first, ax_given, range_, bins, w, kern, quiet)
     ax, bins = layout.axis, layout.bins
     if plot_field is None:  # the velocity along the flow, else the first selected field
-        plot_field = f"u_{AXES[layout.flow]}" if "u" in names else names[0]
-        if plot is not None and names[0] != "u" and "u" not in names:
-            from ..fields.vocab import components
-
-            plot_field = names[0] + (f"_{components(names[0])[0][0]}" if components(names[0])[0][0] else "")
+        plot_field = _default_plot_field(names, layout.flow, plot is not None)
     lo, hi = first.lower.copy(), first.upper.copy()
     lo[ax], hi[ax] = layout.lo, layout.hi
     counts = [1, 1, 1]
@@ -614,24 +669,8 @@ def profile_command(
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
     if time_smooth is not None:
-        from ..writers.csv import write_series
-
-        with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
-            outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
-                               _smoothing_times(case, times, smooth_every), quiet)
-        drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
-        outs[0].metadata.update(layout.metadata(first, kern))
-        path = write_series(outs, output)
-        _echo(f"wrote {path} ({bins} bins, {len(outs)} smoothed times, Gaussian width {time_smooth:g} s)", quiet)
-        if plot is not None:
-            from ..fields.vocab import unit_label
-            from ..plots import plot_space_time
-
-            png = plot_space_time(plot, [f.times[0] for f in outs], outs[0].mesh.centers()[:, ax],
-                                  np.array([d[0] for d in drawn]), axis=AXES[ax], name=plot_field,
-                                  units=drawn[0][2], title=f"Gaussian in time, width {time_smooth:g} s",
-                                  length_unit=outs[0].length_unit, time_unit=unit_label((0, 0, 1), outs[0].unit_system))
-            _echo(f"wrote {png}", quiet)
+        _profile_smoothed(_Smoothed(case, times, scheduler, ropts, time_smooth, smooth_every), first, series,
+                          target, kern, kw, layout, output, plot, plot_field, quiet)
         return
     with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
         if isinstance(series, readers.SnapshotSeries):  # its length is known (Dask: the workers read it)

@@ -127,60 +127,23 @@ def _check_orig_id(oid: FloatArray, cdir: Path) -> None:
                          + "; read the solver's own output (demcg reads writeFormat binary and .gz files directly)")
 
 
-def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
-    """Arrays of one cloud directory (one processor)."""
-    counter = [0]
-    if not any(f.is_file() for f in cdir.iterdir()):  # OpenFOAM leaves the directory empty for 0 parcels
-        z3 = np.zeros((0, 3))
-        zi = np.zeros(0, np.int64)
-        return {"x": z3, "n": 0, "orig_id": zi, "orig_proc": zi, "d": np.zeros(0), "rho": np.zeros(0),
-                "n_particle": np.zeros(0), "U": z3, "L": z3, "f": z3, "torque": z3, "pair_counts": zi,
-                "pair_proc": zi, "pair_id": zi, "pair_xi": z3, "wall_counts": zi, "wall_prel": z3,
-                "wall_xi": z3, "nbytes": 0, "missing": ()}
-    if exists(cdir / "positions"):
-        x, _ = _cloud_file(cdir / "positions", 4, counter)
-    elif exists(cdir / "coordinates"):
-        bary, labels = _cloud_file(cdir / "coordinates", 7, counter)
-        x = _coordinates_to_positions(case, time_dir, _real(cdir / "coordinates"), bary, labels)
-    else:
-        raise InputError(cdir / "positions", "file is missing (and no coordinates file either)")
-    n = x.shape[0]
-
-    def get(name: str, width: int = 1, required: bool = True, labels: bool = False) -> NDArray[Any] | None:
-        return _per_parcel(cdir, name, width, n, required, counter, labels)
-
-    out: dict[str, Any] = {"x": x, "n": n}
-    oid = get("origId", labels=True)
-    assert oid is not None
-    _check_orig_id(oid[:, 0], cdir)
-    out["orig_id"] = as_labels(oid[:, 0], _real(cdir / "origId"), "origId")
-    op = get("origProcId", required=False, labels=True)
-    out["orig_proc"] = np.zeros(n, np.int64) if op is None else as_labels(op[:, 0], _real(cdir / "origProcId"),
-                                                                           "origProcId")
-    d = get("d")
-    assert d is not None
-    out["d"] = _positive(d[:, 0], _real(cdir / "d"), "diameter")
-    rho = get("rho", required=False)
+def _density(rho: NDArray[Any] | None, case: FoamCase, cdir: Path, n: int) -> NDArray[np.float64]:
+    """Per-parcel density [kg/m^3]: the ``rho`` file, else constantProperties' rho0."""
     if rho is None:
         rho0 = case.cloud_properties.get("constantProperties", {}).get("rho0")
         if rho0 is None:
             raise InputError(cdir / "rho", "file is missing and constantProperties has no rho0")
         try:
-            out["rho"] = _positive(np.full(n, float(rho0)), case.root / "constant" / f"{case.cloud}Properties",
-                                   "rho0")
+            return _positive(np.full(n, float(rho0)), case.root / "constant" / f"{case.cloud}Properties", "rho0")
         except (TypeError, ValueError):
             raise InputError(case.root / "constant" / f"{case.cloud}Properties",
                              f"constantProperties rho0 {rho0!r} is not a number") from None
-    else:
-        out["rho"] = _positive(rho[:, 0], _real(cdir / "rho"), "density")
-    npart = get("nParticle", required=False)
-    out["n_particle"] = np.ones(n) if npart is None else _positive(npart[:, 0], _real(cdir / "nParticle"),
-                                                                   "nParticle")
-    out["U"] = get("U", 3)
-    L = get("angularMomentum", 3, required=False)
-    out["L"] = np.zeros((n, 3)) if L is None else L
-    out["f"] = get("f", 3, required=False)
-    out["torque"] = get("torque", 3, required=False)
+    return _positive(rho[:, 0], _real(cdir / "rho"), "density")
+
+
+def _collision_records(cdir: Path, n: int, counter: list[int]) -> dict[str, Any]:
+    """The pair and wall collision records of one cloud directory (``n`` parcels), checked against each other."""
+    out: dict[str, Any] = {}
 
     def ff(name: str, width: int) -> tuple[IntArray, NDArray[Any]] | None:
         p = cdir / name
@@ -226,6 +189,53 @@ def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
         out["wall_counts"] = np.zeros(n, np.int64)
         out["wall_prel"] = np.zeros((0, 3))
         out["wall_xi"] = np.zeros((0, 3))
+    return out
+
+
+def _read_dir(cdir: Path, case: FoamCase, time_dir: Path) -> dict[str, Any]:
+    """Arrays of one cloud directory (one processor)."""
+    counter = [0]
+    if not any(f.is_file() for f in cdir.iterdir()):  # OpenFOAM leaves the directory empty for 0 parcels
+        z3 = np.zeros((0, 3))
+        zi = np.zeros(0, np.int64)
+        return {"x": z3, "n": 0, "orig_id": zi, "orig_proc": zi, "d": np.zeros(0), "rho": np.zeros(0),
+                "n_particle": np.zeros(0), "U": z3, "L": z3, "f": z3, "torque": z3, "pair_counts": zi,
+                "pair_proc": zi, "pair_id": zi, "pair_xi": z3, "wall_counts": zi, "wall_prel": z3,
+                "wall_xi": z3, "nbytes": 0, "missing": ()}
+    if exists(cdir / "positions"):
+        x, _ = _cloud_file(cdir / "positions", 4, counter)
+    elif exists(cdir / "coordinates"):
+        bary, labels = _cloud_file(cdir / "coordinates", 7, counter)
+        x = _coordinates_to_positions(case, time_dir, _real(cdir / "coordinates"), bary, labels)
+    else:
+        raise InputError(cdir / "positions", "file is missing (and no coordinates file either)")
+    n = x.shape[0]
+
+    def get(name: str, width: int = 1, required: bool = True, labels: bool = False) -> NDArray[Any] | None:
+        return _per_parcel(cdir, name, width, n, required, counter, labels)
+
+    out: dict[str, Any] = {"x": x, "n": n}
+    oid = get("origId", labels=True)
+    assert oid is not None
+    _check_orig_id(oid[:, 0], cdir)
+    out["orig_id"] = as_labels(oid[:, 0], _real(cdir / "origId"), "origId")
+    op = get("origProcId", required=False, labels=True)
+    out["orig_proc"] = np.zeros(n, np.int64) if op is None else as_labels(op[:, 0], _real(cdir / "origProcId"),
+                                                                           "origProcId")
+    d = get("d")
+    assert d is not None
+    out["d"] = _positive(d[:, 0], _real(cdir / "d"), "diameter")
+    out["rho"] = _density(get("rho", required=False), case, cdir, n)
+    npart = get("nParticle", required=False)
+    out["n_particle"] = np.ones(n) if npart is None else _positive(npart[:, 0], _real(cdir / "nParticle"),
+                                                                   "nParticle")
+    out["U"] = get("U", 3)
+    L = get("angularMomentum", 3, required=False)
+    out["L"] = np.zeros((n, 3)) if L is None else L
+    out["f"] = get("f", 3, required=False)
+    out["torque"] = get("torque", 3, required=False)
+
+    out.update(_collision_records(cdir, n, counter))
     out["nbytes"] = counter[0]
     out["missing"] = _check_angular_momentum(cdir, L is None, out)
     return out
