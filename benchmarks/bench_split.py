@@ -20,7 +20,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-import demcg.engine.uniform as eng
+import demcg.engine.dispatch as eng
 import demcg.grid as gridmod
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -62,14 +62,14 @@ def main(argv: list[str]) -> int:
         print(f"{name:<22} wall {time.perf_counter() - t0:7.3f} s   cpu {time.process_time() - c0:7.3f} s")
         del sums
     # the phases of one more full deposit (wrapping the engine's entry points)
-    saved = (gridmod.prepare_items, eng.deposit_points, eng.deposit_segments)
+    saved = (gridmod.prepare_items, eng._run_points, eng._run_segments)
     gridmod.prepare_items = timed(saved[0], "items (numpy, serial)")
-    eng.deposit_points = timed(saved[1], "particle deposit")
-    eng.deposit_segments = timed(saved[2], "contact deposit")
+    eng._run_points = timed(saved[1], "particle deposit")
+    eng._run_segments = timed(saved[2], "contact deposit")
     try:
         g.deposit(snap, k)
     finally:
-        gridmod.prepare_items, eng.deposit_points, eng.deposit_segments = saved
+        gridmod.prepare_items, eng._run_points, eng._run_segments = saved
     for name, (wall, cpu) in phases.items():
         print(f"  {name:<20} wall {wall:7.3f} s   cpu {cpu:7.3f} s")
     return 0

@@ -37,7 +37,8 @@ PENDING_API_MODULES = (
 # modules that are not part of the documented API (command-line front ends and engine/reader internals);
 # every other module of the package must have an entry on the API page
 INTERNAL_MODULES = re.compile(
-    r"^demcg\.(__main__|cli(\..*)?|engine|engine\.(items|kfuncs|uniform|unstructured)|analysis"
+    r"^demcg\.(__main__|cli(\..*)?|engine|engine\.(items|kfuncs|dispatch|jit|uniform(\..*)?|unstructured(\..*)?)"
+    r"|analysis"
     r"|readers\.openfoam\.(case|cloud|forces|lists|mesh))$"
 )
 

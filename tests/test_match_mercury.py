@@ -225,8 +225,9 @@ def test_mercurycg_names() -> None:
 
 
 def test_mercury_visit_clips_gauss_weight_to_mercurycg_cells() -> None:
-    # synthetic: random segments on a 3-D grid; with mercury_visit=True the MercuryCG Gauss weight is kept
-    # exactly at the cells whose centre is within the cutoff of the segment's bounding box (per axis)
+    # synthetic: random segments on a 3-D grid; with MercuryCG's visiting rule the MercuryCG Gauss weight is
+    # kept exactly at the cells whose centre is within the cutoff of the segment's bounding box (per axis)
+    from demcg.engine.dispatch import VISIT_MERCURYCG
     from demcg.errors import ParameterError
     from demcg.grid import UniformGrid
     from demcg.kernels import Gaussian, Heaviside
@@ -241,7 +242,7 @@ def test_mercury_visit_clips_gauss_weight_to_mercurycg_cells() -> None:
                                 bounds=[[0, 0, 0], [8, 6, 6]])
     grid = UniformGrid([0, 0, 0], [8, 6, 6], (16, 12, 12))
     k = Gaussian(0.4, mercury_compatible=True)
-    got = grid.deposit(snap, k, mercury_visit=True).contact_stress
+    got = grid._deposit(snap, k, visit=VISIT_MERCURYCG).contact_stress
     full = grid.deposit(snap, k).contact_stress
     X = grid.centers()
     ref = np.zeros_like(got)
@@ -256,4 +257,4 @@ def test_mercury_visit_clips_gauss_weight_to_mercurycg_cells() -> None:
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * scale)
     assert np.abs(full - got).max() > 1e-4 * scale  # the clipping matters for this kernel
     with pytest.raises(ParameterError):
-        grid.deposit(snap, Heaviside(), mercury_visit=True)
+        grid._deposit(snap, Heaviside(), visit=VISIT_MERCURYCG)

@@ -40,9 +40,9 @@ Differences between MercuryCG and demcg's defaults, and what reproduces MercuryC
 * **Visited grid points.** MercuryCG evaluates a contact only at the grid points whose centre lies within
   the cutoff of the bounding box of its two end points, per axis. Its 3-D Gauss stress weight (erf along
   the normal times a Gaussian across it) reaches up to ``sqrt(2)`` cutoffs from the segment ends, so the
-  box clips it (about 0.3 % of the bulk XYZ stress). ``UniformGrid.deposit(..., mercury_visit=True)``
-  applies the same clipping (:func:`mercurycg_sums` sets it); the exact kernels (and every Z profile)
-  are not affected.
+  box clips it (about 0.3 % of the bulk XYZ stress). :func:`mercurycg_sums` applies the same clipping
+  (the engine's ``"mercurycg"`` visiting rule, :mod:`demcg.engine.dispatch`); the exact kernels (and every
+  Z profile) are not affected.
 * **Time average.** ``-timeaverage`` is the arithmetic mean of the per-snapshot sums, as demcg's
   time-averaged sums; derived fields (velocity, kinetic stress) come from the averaged sums in both.
 * **MomentumFlux** is the full ``sum m v v phi`` (not the kinetic stress), as demcg's ``momentum_flux``.
@@ -95,6 +95,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import erf
 
+from .engine.dispatch import mercurycg_visit
 from .engine.sums import Sums
 from .errors import InputError, ParameterError
 from .grid import UniformGrid
@@ -369,11 +370,6 @@ def _mercury_periodic_psi(kernel: Kernel, xp: FloatArray, xq: FloatArray, n: Flo
     return out
 
 
-def _visit(kernel: Kernel) -> bool:
-    """MercuryCG's visiting rule matters (and is allowed) for point-mode kernels only."""
-    return not kernel.is_binning and kernel.mode == "point"
-
-
 def mercurycg_sums(snapshot: Snapshot, grid: UniformGrid, kernel: Kernel, images: bool = False) -> Sums:
     """The sums of one snapshot as MercuryCG computes them (fixed particles as a boundary).
 
@@ -392,14 +388,14 @@ def mercurycg_sums(snapshot: Snapshot, grid: UniformGrid, kernel: Kernel, images
     """
     resolved_periodic = any(snapshot.periodic[k] and not grid.averaged[k] for k in range(3))
     if images or not resolved_periodic:
-        return grid.deposit(snapshot, kernel, exclude_fixed=True, mercury_visit=_visit(kernel))
+        return grid._deposit(snapshot, kernel, exclude_fixed=True, visit=mercurycg_visit(kernel))
     flat = dataclasses.replace(snapshot, periodic=(False, False, False))
     c, fx = snapshot.contacts, snapshot.particles.fixed
     per = _periodic_pairs(snapshot) & ~fx[c.i] & ~fx[c.j]
     keep = ~per
     flat_c = Contacts(c.i[keep], c.j[keep], c.force[keep], c.branch[keep], c.point[keep])
     flat = dataclasses.replace(flat, contacts=flat_c)
-    sums = grid.deposit(flat, kernel, exclude_fixed=True, mercury_visit=_visit(kernel))
+    sums = grid._deposit(flat, kernel, exclude_fixed=True, visit=mercurycg_visit(kernel))
     if not per.any():
         return sums
     x = snapshot.particles.position

@@ -34,10 +34,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .engine import kfuncs as kf
-from .engine import uniform as eng
+from .engine import dispatch
 from .engine.items import channel_group, effective_contact_mode, prepare_items, sums_from_groups
 from .engine.sums import Sums
+from .engine.uniform.records import Grid, Out
 from .errors import ParameterError
 from .meshes import MeshBase
 from .snapshot import Snapshot
@@ -244,8 +244,7 @@ class UniformGrid(MeshBase):
         return GridAccumulator(self.shape3)
 
     def deposit(self, snapshot: Snapshot, kernel: Any, contacts: str = "line",
-                exclude_fixed: bool = False, mercury_visit: bool = False,
-                out: GridAccumulator | None = None) -> Sums:
+                exclude_fixed: bool = False, out: GridAccumulator | None = None) -> Sums:
         """Kernel-weighted sums of ``snapshot`` on the cell centres (see :mod:`demcg.engine.sums`).
 
         Parameters
@@ -259,44 +258,28 @@ class UniformGrid(MeshBase):
         exclude_fixed:
             leave fixed particles out and treat their contacts as boundary contacts (see
             :func:`demcg.engine.items.prepare_items`).
-        mercury_visit:
-            evaluate each contact's line integral only at the cell centres within the kernel cutoff of
-            the bounding box of its end points, per axis, as MercuryCG does (point-mode kernels only).
-            This only changes ``Gaussian(..., mercury_compatible=True)`` on grids with 2 or 3 resolved
-            axes, whose weight reaches ``sqrt(2)`` cutoffs; see :mod:`demcg.compat`.
         out:
             a running sum from :meth:`accumulator`: this snapshot's sums are *added* to it (no new
             accumulator to allocate and zero per snapshot; used for time averages) and the returned
             :class:`Sums` views its total.
         """
+        return self._deposit(snapshot, kernel, contacts, exclude_fixed, out)
+
+    def _deposit(self, snapshot: Snapshot, kernel: Any, contacts: str = "line", exclude_fixed: bool = False,
+                 out: GridAccumulator | None = None, visit: str = dispatch.VISIT_KERNEL) -> Sums:
+        """:meth:`deposit` with a visiting rule of :mod:`demcg.engine.dispatch` (``VISIT_MERCURYCG``: only
+        MercuryCG's cells for each contact, used by :func:`demcg.compat.mercurycg_sums`)."""
         avg = self._check(snapshot, kernel)
         mode = effective_contact_mode(kernel, contacts)
         items = prepare_items(snapshot, mode, exclude_fixed)
         p = kernel._params()
         res = np.array([not a for a in avg], dtype=np.bool_)
-        D = int(res.sum())
         inv_vavg = 1.0
         for k in range(3):
             if avg[k]:
                 inv_vavg /= float(self.upper[k] - self.lower[k])
-        glo = np.ascontiguousarray(self.lower, dtype=np.float64)
-        gh = np.ascontiguousarray(self.spacing, dtype=np.float64)
-        gn = np.asarray(self.shape3, dtype=np.int64)
-        per = np.asarray(snapshot.periodic, dtype=np.bool_)
-        period = np.ascontiguousarray(snapshot.period, dtype=np.float64)
-        kind = int(p[0])
-        if kind == kf.KIND_BIN:
-            pmethod = smethod = eng.M_BIN
-        elif int(p[1]) == kf.MODE_CELL:
-            pmethod = smethod = eng.M_CELL
-        else:
-            pmethod = eng.M_POINT_GAUSS if kind == kf.KIND_GAUSS else eng.M_POINT_RADIAL
-            smethod = eng.M_POINT_MERCURY if mercury_visit else eng.M_POINT_RADIAL
-        if mercury_visit and smethod != eng.M_POINT_MERCURY:
-            raise ParameterError("mercury_visit=True needs a point-mode kernel (MercuryCG has no cell binning "
-                                 "or cell mode)")
-        cands = [k for k in range(3) if res[k]]
-        sa = max(cands, key=lambda k: self.shape3[k]) if cands else 0
+        g = Grid(np.ascontiguousarray(self.lower, dtype=np.float64), np.ascontiguousarray(self.spacing,
+                 dtype=np.float64), np.asarray(self.shape3, dtype=np.int64), res, int(res.sum()), inv_vavg)
         # one accumulator per channel group (particles, pair contacts, walls), allocated only when an item
         # writes into it: contiguous cells of the group's own channels (less memory, better cache use)
         if out is not None and out.shape3 != self.shape3:
@@ -304,29 +287,14 @@ class UniformGrid(MeshBase):
         total = out if out is not None else self.accumulator()
         accs = total.groups
 
-        def group_acc(ch0: int) -> tuple[np.ndarray, int]:
+        def group_out(ch0: int) -> Out:
             g0, g1 = channel_group(ch0)
             if g0 not in accs:
                 accs[g0] = np.zeros((*self.shape3, g1 - g0))
-            return accs[g0], ch0 - g0
+            return Out(accs[g0].reshape(-1), g1 - g0, ch0 - g0)
 
-        c = float(p[2])
-        for pos, vals, ch0 in items.points:
-            if pos.shape[0] == 0:
-                continue
-            acc, off = group_acc(ch0)
-            sw = int(math.ceil(2.0 * c / gh[sa])) + 2
-            eng.deposit_points(pos, np.ascontiguousarray(vals), off, acc, glo, gh, gn, res, per, period, p, D,
-                               inv_vavg, pmethod, sa, sw)
-        for a, e, vals, ch0 in items.segments:
-            if a.shape[0] == 0:
-                continue
-            acc, off = group_acc(ch0)
-            e = np.ascontiguousarray(e * res[None, :])
-            cr = c * math.sqrt(2.0) if p[4] != 0.0 else c
-            sw = int(math.ceil((2.0 * cr + float(np.abs(e[:, sa]).max())) / gh[sa])) + 2
-            eng.deposit_segments(np.ascontiguousarray(a), e, np.ascontiguousarray(vals), off, acc, glo, gh, gn,
-                                 res, per, period, p, D, inv_vavg, smethod, sa, sw)
+        dispatch.deposit_uniform(g, items, p, np.asarray(snapshot.periodic, dtype=np.bool_),
+                                 np.ascontiguousarray(snapshot.period, dtype=np.float64), group_out, visit)
         return total.sums()
 
     def __repr__(self) -> str:

@@ -36,8 +36,9 @@ import numpy as np
 import pyvista as pv
 from numpy.typing import NDArray
 
+from .engine.dispatch import deposit_unstructured, is_heaviside
 from .engine.sums import Sums
-from .engine.unstructured import CellLocator, deposit_heaviside, deposit_smooth, triangulate_faces
+from .engine.unstructured import CellLocator, triangulate_faces
 from .errors import InputError, ParameterError
 from .meshes import MeshBase
 from .snapshot import Snapshot
@@ -60,23 +61,6 @@ _FACES: dict[int, list[list[int]]] = {
 _VOXEL_TO_HEX = [0, 1, 3, 2, 4, 5, 7, 6]
 _POLYHEDRON = 42
 _VOXEL = 11
-
-
-def is_heaviside(kernel: Any) -> bool:
-    """True for cell binning: ``None``, ``"heaviside"`` or a kernel with ``is_binning`` (``Heaviside()``).
-
-    ``Heaviside(radius=c)`` (a spherical top-hat) is a smooth-kernel-like weight, not cell binning.
-    """
-    if kernel is None or isinstance(kernel, str) and kernel.lower() == "heaviside":
-        return True
-    return bool(getattr(kernel, "is_binning", False))
-
-
-def _binning_contacts(kernel: Any, contacts: str) -> str:
-    """The contact attribution of cell binning: ``Heaviside(contacts="contact_point")`` overrides "line"."""
-    if contacts == "line" and getattr(kernel, "contacts", None) == "contact_point":
-        return "contact_point"
-    return contacts
 
 
 def _csr_from_lists(cells: list[IntArray], polys: list[IntArray], lengths: list[IntArray]
@@ -284,9 +268,7 @@ class Mesh(MeshBase):
         ``Heaviside(contacts="contact_point")`` turns the default ``"line"`` into ``"contact_point"``); any
         other kernel (with ``weight``, ``line_weight`` and ``support``) is evaluated at the centres.
         """
-        if is_heaviside(kernel):
-            return deposit_heaviside(self.locator, self._volume, snapshot, _binning_contacts(kernel, contacts))
-        return deposit_smooth(self._centres, snapshot, kernel, contacts)
+        return deposit_unstructured(self.locator, self._volume, self._centres, snapshot, kernel, contacts)
 
 
 def _cell_dimension(t: int) -> int:

@@ -3,18 +3,18 @@
 A kernel is described to the compiled code by a small float64 parameter vector ``p`` (built by
 ``Kernel._params()``):
 
-=====  =====================================================================
-index  meaning
-=====  =====================================================================
-0      kind: 0 Heaviside cell binning, 1 Gauss, 2 Lucy, 3 Linear, 4 top-hat sphere
-1      mode: 0 point (radial kernel, spherical cutoff), 1 cell (separable, box cutoff)
-2      c, the support (cutoff radius) [m]
-3      w, the Gaussian standard deviation [m] (= c for the polynomial kernels)
-4      1.0 for MercuryCG's Gauss line-integral formula, else 0.0
-5      number of Gauss-Legendre nodes for cell-mode line integrals (0 = adaptive)
-6..9   point-mode normalisation A_D for D = 0, 1, 2, 3 resolved dimensions [1/m^D]
-10     cell-mode per-axis 1-D normalisation A_1 [1/m]
-=====  =====================================================================
+=====  ==============  =====================================================================
+index  name            meaning
+=====  ==============  =====================================================================
+0      ``P_KIND``      kind: 0 Heaviside cell binning, 1 Gauss, 2 Lucy, 3 Linear, 4 top-hat sphere
+1      ``P_MODE``      mode: 0 point (radial kernel, spherical cutoff), 1 cell (separable, box cutoff)
+2      ``P_CUTOFF``    c, the support (cutoff radius) [m]
+3      ``P_WIDTH``     w, the Gaussian standard deviation [m] (= c for the polynomial kernels)
+4      ``P_MERCURY``   1.0 for MercuryCG's Gauss line-integral formula, else 0.0
+5      ``P_NODES``     number of Gauss-Legendre nodes for cell-mode line integrals (0 = adaptive)
+6..9   ``P_NORM + D``  point-mode normalisation A_D for D = 0, 1, 2, 3 resolved dimensions [1/m^D]
+10     ``P_NORM_AXIS`` cell-mode per-axis 1-D normalisation A_1 [1/m]
+=====  ==============  =====================================================================
 
 Vectors handed to these functions are always 3-vectors; components along averaged axes are zero
 (so distances are measured in the resolved directions only) and ``D`` is the number of resolved axes.
@@ -35,6 +35,15 @@ KIND_TOPHAT = 4
 MODE_POINT = 0
 MODE_CELL = 1
 N_PARAMS = 11
+# indices into the parameter vector (see the module doc)
+P_KIND = 0
+P_MODE = 1
+P_CUTOFF = 2
+P_WIDTH = 3
+P_MERCURY = 4
+P_NODES = 5
+P_NORM = 6
+P_NORM_AXIS = 10
 
 SQRT2 = math.sqrt(2.0)
 SQRT_PI_2 = math.sqrt(math.pi / 2.0)
