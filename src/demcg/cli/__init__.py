@@ -13,6 +13,7 @@ import sys
 import typer
 
 from .. import interrupt
+from ..engine.jit import compile_status
 from ..errors import DemcgError
 
 app = typer.Typer(
@@ -67,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     try:
-        with interrupt.handling_sigint():
+        with interrupt.handling_sigint(), compile_status():  # one status line while numba compiles
             rc = app(args=args, standalone_mode=False)
             # typer returns 130 for a KeyboardInterrupt; pending() also catches a Ctrl-C that a finaliser
             # (numba/llvmlite) swallowed. Outputs already written are complete (atomic writes).

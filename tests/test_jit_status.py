@@ -1,0 +1,94 @@
+"""The status line the CLI shows while numba compiles (demcg.engine.jit): on a terminal only, only when numba
+really compiles (empty cache), not when it loads from a warm cache, and never in a pipe."""
+
+from __future__ import annotations
+
+import os
+import pty
+import select
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from demcg.engine.jit import STATUS_TEXT
+from demcg.readers.openfoam import demo_case
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="needs a pseudo-terminal")
+
+JIT = Path(__file__).resolve().parents[1] / "src" / "demcg" / "engine" / "jit.py"
+
+
+def _run_on_pty(args: list[str], env: dict[str, str]) -> tuple[int, str]:
+    """Run ``args`` with stderr on a pseudo-terminal; (exit code, what it wrote to stderr)."""
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=slave, env=env,
+                            close_fds=True)
+    os.close(slave)
+    buf = b""
+    while True:
+        ready, _, _ = select.select([master], [], [], 0.2)
+        if ready:
+            try:
+                data = os.read(master, 65536)
+            except OSError:  # the child closed the terminal
+                break
+            if not data:
+                break
+            buf += data
+        elif proc.poll() is not None:
+            break
+    os.close(master)
+    return proc.wait(timeout=300), buf.decode("utf-8", "replace")
+
+
+def test_cli_status_line_on_a_terminal_only_when_compiling(tmp_path: Path) -> None:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    cmd = [sys.executable, "-m", "demcg", "info", str(demo_case())]
+    rc, err = _run_on_pty(cmd, env)  # empty cache: the OpenFOAM list parser is compiled
+    assert rc == 0
+    assert STATUS_TEXT in err
+    rc, err = _run_on_pty(cmd, env)  # warm cache: loaded, not compiled
+    assert rc == 0
+    assert STATUS_TEXT not in err
+
+
+def test_cli_no_status_line_in_a_pipe(tmp_path: Path) -> None:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    res = subprocess.run([sys.executable, "-m", "demcg", "info", str(demo_case())], env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0
+    assert STATUS_TEXT not in res.stderr and STATUS_TEXT not in res.stdout
+
+
+def test_listener_registered_when_numba_is_imported_after_the_block_starts(tmp_path: Path) -> None:
+    # jit.py loaded on its own (no demcg package, no numba yet): the import hook registers the listener when
+    # numba is imported inside the block; a forced terminal writes the status into a buffer
+    code = f"""
+import importlib.util, io, sys
+spec = importlib.util.spec_from_file_location("jit_alone", {str(JIT)!r})
+jit = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(jit)
+assert "numba" not in sys.modules
+buf = io.StringIO()
+with jit.compile_status(stream=buf, force_terminal=True):
+    import numba
+    assert numba.njit(lambda x: x + 1)(1) == 2
+assert jit.STATUS_TEXT in buf.getvalue(), buf.getvalue()
+second = io.StringIO()
+with jit.compile_status(stream=second, force_terminal=True):
+    f = numba.njit(lambda x: x + 2)
+    f.compile("int64(int64)")
+    assert f(1) == 3
+assert jit.STATUS_TEXT in second.getvalue()  # a second block, numba already imported
+idle = io.StringIO()
+with jit.compile_status(stream=idle, force_terminal=True):
+    assert f(2) == 4  # already compiled: no event
+assert idle.getvalue() == "", idle.getvalue()
+print("ok")
+"""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "ok"
