@@ -34,9 +34,9 @@ from ..errors import ParameterError
 from . import kfuncs as kf
 from .items import Items
 from .sums import Sums
+from .uniform import Loop, gauss_segments, points, segments
 from .uniform import deposit_points as _run_points
 from .uniform import deposit_segments as _run_segments
-from .uniform import gauss_segments, points, segments
 from .uniform.records import Grid, Out
 from .uniform.simd import ERF_POLY_DEG, ERF_POLY_XMAX, POLY_MIN_L, erf_poly_coeffs
 from .unstructured import deposit_heaviside, deposit_smooth
@@ -55,20 +55,20 @@ VISIT_KERNEL = "kernel"
 #: only the cells MercuryCG visits for a contact (centres within the cutoff of its end points' bounding box)
 VISIT_MERCURYCG = "mercurycg"
 
-#: (mesh, item, rule) -> loop: the compiled drivers of the uniform grid (``driver(*data, images, blocks,
-#: maxc, *extra)``) and the unstructured-mesh deposits
-LOOPS: dict[tuple[str, str, str], Callable[..., Any]] = {
-    ("uniform", "points", "bin"): points.run_bin,
-    ("uniform", "points", "cell"): points.run_cell,
-    ("uniform", "points", "sphere"): points.run_sphere,
-    ("uniform", "points", "gauss3"): points.run_gauss3,
-    ("uniform", "segments", "bin"): segments.run_bin,
-    ("uniform", "segments", "cell"): segments.run_cell,
-    ("uniform", "segments", "sphere"): segments.run_sphere,
-    ("uniform", "segments", "mercurycg"): segments.run_sphere,
-    ("uniform", "segments", "gauss"): gauss_segments.run_gauss,
-    ("uniform", "segments", "gauss3"): gauss_segments.run_gauss3,
-    ("uniform", "segments", "gauss3_tab"): gauss_segments.run_gauss3_tab,
+#: (mesh, item, rule) -> loop: the compiled drivers of the uniform grid with their scratch factories
+#: (:class:`~demcg.engine.uniform.Loop`) and the unstructured-mesh deposits
+LOOPS: dict[tuple[str, str, str], Any] = {
+    ("uniform", "points", "bin"): Loop(points.run_bin, points.point_scratch),
+    ("uniform", "points", "cell"): Loop(points.run_cell, points.point_scratch),
+    ("uniform", "points", "sphere"): Loop(points.run_sphere, points.point_scratch),
+    ("uniform", "points", "gauss3"): Loop(points.run_gauss3, points.point_scratch),
+    ("uniform", "segments", "bin"): Loop(segments.run_bin, segments.segment_scratch),
+    ("uniform", "segments", "cell"): Loop(segments.run_cell, segments.segment_scratch),
+    ("uniform", "segments", "sphere"): Loop(segments.run_sphere, segments.segment_scratch),
+    ("uniform", "segments", "mercurycg"): Loop(segments.run_sphere, segments.segment_scratch),
+    ("uniform", "segments", "gauss"): Loop(gauss_segments.run_gauss, gauss_segments.tab_scratch),
+    ("uniform", "segments", "gauss3"): Loop(gauss_segments.run_gauss3, gauss_segments.poly_scratch),
+    ("uniform", "segments", "gauss3_tab"): Loop(gauss_segments.run_gauss3_tab, gauss_segments.tab_scratch),
     ("unstructured", "snapshot", "bin"): deposit_heaviside,
     ("unstructured", "snapshot", "smooth"): deposit_smooth,
 }
@@ -159,8 +159,7 @@ def deposit_uniform(g: Grid, items: Items, p: FloatArray, periodic: NDArray[np.b
     for pos, vals, ch0 in items.points:
         if pos.shape[0] == 0:
             continue
-        driver = LOOPS["uniform", "points", point_rule(p, g.dim)]
-        _run_points(driver, (), pos, np.ascontiguousarray(vals), out_for(ch0), g, p, periodic, period)
+        _run_points(LOOPS["uniform", "points", point_rule(p, g.dim)], (), pos, np.ascontiguousarray(vals), out_for(ch0), g, p, periodic, period)
     for a, e, vals, ch0 in items.segments:
         if a.shape[0] == 0:
             continue
@@ -169,11 +168,11 @@ def deposit_uniform(g: Grid, items: Items, p: FloatArray, periodic: NDArray[np.b
         vals = np.ascontiguousarray(vals)
         out = out_for(ch0)
         for rule, rows in segment_rules(p, g.dim, e, vals.shape[1], visit):
-            driver = LOOPS["uniform", "segments", rule]
+            loop = LOOPS["uniform", "segments", rule]
             if rows is None:
-                _run_segments(driver, _extra(rule, p), a, e, vals, out, g, p, periodic, period)
+                _run_segments(loop, _extra(rule, p), a, e, vals, out, g, p, periodic, period)
             else:
-                _run_segments(driver, _extra(rule, p), np.ascontiguousarray(a[rows]), np.ascontiguousarray(e[rows]),
+                _run_segments(loop, _extra(rule, p), np.ascontiguousarray(a[rows]), np.ascontiguousarray(e[rows]),
                               np.ascontiguousarray(vals[rows]), out, g, p, periodic, period)
 
 

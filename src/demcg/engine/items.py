@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from ..errors import ParameterError
@@ -80,43 +79,23 @@ class Items:
     segments: list[tuple[FloatArray, FloatArray, FloatArray, int]]
 
 
-@njit(cache=True)
-def _outer_nb(f: FloatArray, b: FloatArray, scale: float) -> FloatArray:
-    m = f.shape[0]
-    out = np.empty((m, 9))
-    for r in range(m):
-        for a in range(3):
-            fa = scale * f[r, a]
-            for c in range(3):
-                out[r, 3 * a + c] = fa * b[r, c]
-    return out
-
-
 def _outer(f: FloatArray, b: FloatArray, scale: float = -1.0) -> FloatArray:
-    """Rows ``scale * f (x) b`` flattened (M, 9), C order."""
-    return _outer_nb(np.ascontiguousarray(f, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64),
-                     float(scale))
+    """Rows ``scale * f (x) b`` flattened (M, 9), C order (each entry ``(scale f_a) b_c``)."""
+    f = np.asarray(f, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    return np.ascontiguousarray(((float(scale) * f)[:, :, None] * b[:, None, :]).reshape(-1, 9))
 
 
-@njit(cache=True)
 def _contact_counts(ci: NDArray[np.int64], cj: NDArray[np.int64], nrm: FloatArray,
                     n: int) -> tuple[FloatArray, FloatArray]:
-    """Per-particle contact number and fabric sum n (x) n (the sums over i and over j added last)."""
-    zi = np.zeros(n)
-    zj = np.zeros(n)
-    fi = np.zeros((n, 9))
-    fj = np.zeros((n, 9))
-    for r in range(ci.shape[0]):
-        a_ = ci[r]
-        b_ = cj[r]
-        zi[a_] += 1.0
-        zj[b_] += 1.0
-        for a in range(3):
-            for c in range(3):
-                nn = nrm[r, a] * nrm[r, c]
-                fi[a_, 3 * a + c] += nn
-                fj[b_, 3 * a + c] += nn
-    return zi + zj, fi + fj
+    """Per-particle contact number and fabric sum n (x) n (the sums over i and over j added last; each
+    summed in contact order, as ``np.bincount`` adds its weights)."""
+    z = (np.bincount(ci, minlength=n).astype(np.float64) + np.bincount(cj, minlength=n).astype(np.float64))
+    nn = (nrm[:, :, None] * nrm[:, None, :]).reshape(-1, 9)
+    fab = np.empty((n, 9))
+    for q in range(9):
+        fab[:, q] = np.bincount(ci, weights=nn[:, q], minlength=n) + np.bincount(cj, weights=nn[:, q], minlength=n)
+    return z, fab
 
 
 def wrap_positions(x: FloatArray, snap: Snapshot) -> FloatArray:

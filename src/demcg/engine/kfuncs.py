@@ -98,7 +98,7 @@ def point_weight(p: np.ndarray, r2: float, D: int) -> float:
     return p[6 + D] * profile(int(p[0]), math.sqrt(r2), c, p[3])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cdf1(kind: int, u: float, c: float, w: float) -> float:
     """Normalised 1-D cumulative kernel over [-c, c] (an odd function, -1/2 .. 1/2)."""
     if u >= c:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,7 +28,7 @@ from .records import Grid, Images, Out
 from .schedule import images, run, slab_axis
 from .simd import ERF_POLY_DEG, ERF_POLY_XMAX, POLY_MIN_L, _erf_poly, _exp_poly, erf_poly_coeffs
 
-__all__ = ["Grid", "Out", "Images", "deposit_points", "deposit_segments", "segment_reach", "ERF_POLY_DEG",
+__all__ = ["Grid", "Out", "Images", "Loop", "deposit_points", "deposit_segments", "segment_reach", "ERF_POLY_DEG",
            "ERF_POLY_XMAX", "POLY_MIN_L", "erf_poly_coeffs", "_erf_poly", "_exp_poly"]
 
 FloatArray = NDArray[np.float64]
@@ -41,22 +41,29 @@ def segment_reach(p: FloatArray) -> float:
     return c * math.sqrt(2.0) if p[kf.P_MERCURY] != 0.0 else c
 
 
-def deposit_points(driver: Callable[..., None], extra: Sequence[Any], pos: FloatArray, vals: FloatArray,
-                   out: Out, g: Grid, p: FloatArray, periodic: NDArray[np.bool_], period: FloatArray) -> None:
-    """Add ``vals[m, :] * G(x_cell - pos[m])`` to ``out`` for every point m (and its periodic images), by
-    ``driver(pos, vals, out, g, p, images, blocks, maxc, *extra)`` (a ``run_*`` of :mod:`.points`)."""
+class Loop(NamedTuple):
+    """A compiled driver ``driver(*data, out, g, p, images, blocks, scratch, *extra)`` and the factory of its
+    per-thread scratch, ``scratch(maxc, n_values)`` (``maxc`` cells per axis at most in a footprint)."""
+
+    driver: Callable[..., None]
+    scratch: Callable[[int, int], Any]
+
+
+def deposit_points(loop: Loop, extra: Sequence[Any], pos: FloatArray, vals: FloatArray, out: Out, g: Grid,
+                   p: FloatArray, periodic: NDArray[np.bool_], period: FloatArray) -> None:
+    """Add ``vals[m, :] * G(x_cell - pos[m])`` to ``out`` for every point m (and its periodic images) with
+    ``loop`` (a driver of :mod:`.points`)."""
     c = float(p[kf.P_CUTOFF])
     sa = slab_axis(g)
     sw = int(math.ceil(2.0 * c / g.h[sa])) + 2
     im, nb1, nb2, maxc = images(pos, pos, c, 2.0 * c, g, periodic, period, sa, sw)
-    run(driver, (pos, vals, out, g, p), im, (maxc, *extra), nb1, nb2)
+    run(loop.driver, (pos, vals, out, g, p), im, lambda: loop.scratch(maxc, vals.shape[1]), extra, nb1, nb2)
 
 
-def deposit_segments(driver: Callable[..., None], extra: Sequence[Any], a0: FloatArray, e0: FloatArray,
-                     vals: FloatArray, out: Out, g: Grid, p: FloatArray, periodic: NDArray[np.bool_],
-                     period: FloatArray) -> None:
+def deposit_segments(loop: Loop, extra: Sequence[Any], a0: FloatArray, e0: FloatArray, vals: FloatArray, out: Out,
+                     g: Grid, p: FloatArray, periodic: NDArray[np.bool_], period: FloatArray) -> None:
     """Add ``vals[m, :] * int_0^1 G(x_cell - a0[m] - s e0[m]) ds`` to ``out`` for every segment m (``e0`` zero
-    along averaged axes), by ``driver(a0, e0, vals, out, g, p, images, blocks, maxc, *extra)``."""
+    along averaged axes) with ``loop`` (a driver of :mod:`.segments` or :mod:`.gauss_segments`)."""
     c = segment_reach(p)
     sa = slab_axis(g)
     sw = int(math.ceil((2.0 * c + float(np.abs(e0[:, sa]).max())) / g.h[sa])) + 2
@@ -65,4 +72,4 @@ def deposit_segments(driver: Callable[..., None], extra: Sequence[Any], a0: Floa
     cmax = np.maximum(a0, b0)
     span = 2.0 * c + float(np.abs(e0).max())
     im, nb1, nb2, maxc = images(cmin, cmax, c, span, g, periodic, period, sa, sw)
-    run(driver, (a0, e0, vals, out, g, p), im, (maxc, *extra), nb1, nb2)
+    run(loop.driver, (a0, e0, vals, out, g, p), im, lambda: loop.scratch(maxc, vals.shape[1]), extra, nb1, nb2)

@@ -38,6 +38,9 @@ class PolyScratch(NamedTuple):
     tq: NDArray[np.float64]  #: (3 maxc 32,) per-axis Gaussian factors at the quadrature nodes
     fxy: NDArray[np.float64]  #: (32,) x-y node products of a column
     WQ: NDArray[np.float64]  #: (maxc^3,) the quadrature weights of the interior runs' cells
+    a: NDArray[np.float64]  #: (3,) the segment's start [m] (the driver's)
+    e: NDArray[np.float64]  #: (3,) its vector [m]
+    v: NDArray[np.float64]  #: (9,) its values
 
 
 class TabScratch(NamedTuple):
@@ -47,6 +50,9 @@ class TabScratch(NamedTuple):
     tab: NDArray[np.float64]  #: (3, maxc, 32) per-axis Gaussian factors at the quadrature nodes
     fxy: NDArray[np.float64]  #: (32,) x-y node products of a column
     gw: NDArray[np.float64]  #: (32,) normalised quadrature weights
+    a: NDArray[np.float64]  #: (3,) the segment's start [m] (the driver's)
+    e: NDArray[np.float64]  #: (3,) its vector [m]
+    v: NDArray[np.float64]  #: (9,) its values
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
@@ -141,7 +147,7 @@ def seg_gauss_point3_tab(a: np.ndarray, e: np.ndarray, v: np.ndarray, out: Out, 
     """
     accf, nch, ch0 = out.flat, out.nch, out.ch0
     glo, gh, gn, inv_vavg = g.lo, g.h, g.n, g.inv_vavg
-    ibuf, tab, fxy, gw = sc
+    ibuf, tab, fxy, gw = sc.ibuf, sc.tab, sc.fxy, sc.gw
     c = p[2]
     w = p[3]
     c2 = c * c
@@ -297,7 +303,7 @@ def seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, out: Out, g: G
     """
     accf, nch, ch0 = out.flat, out.nch, out.ch0
     glo, gh, gn, inv_vavg = g.lo, g.h, g.n, g.inv_vavg
-    ibuf, DN, Q2, W, runs, tq, fxy, WQ = sc
+    ibuf, DN, Q2, W, runs, tq, fxy, WQ = sc.ibuf, sc.DN, sc.Q2, sc.W, sc.runs, sc.tq, sc.fxy, sc.WQ
     c = p[2]
     w = p[3]
     c2 = c * c
@@ -452,45 +458,45 @@ def seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, out: Out, g: G
 
 
 # ----------------------------------------------------------------------------------------- drivers
+def poly_scratch(maxc: int, n_values: int) -> PolyScratch:
+    """Scratch of :func:`run_gauss3` for footprints of up to ``maxc`` cells per axis."""
+    n3 = maxc * maxc * maxc
+    return PolyScratch(np.zeros((3, 2), np.int64), np.zeros(n3), np.zeros(n3), np.zeros(n3),
+                       np.zeros((maxc * maxc, 4), np.int64), np.zeros(3 * maxc * 32), np.zeros(32), np.zeros(n3),
+                       np.zeros(3), np.zeros(3), np.zeros(n_values))
+
+
+def tab_scratch(maxc: int, n_values: int) -> TabScratch:
+    """Scratch of :func:`run_gauss3_tab` (and of :func:`run_gauss`, which uses its ``ibuf``, ``a``, ``e``, ``v``)."""
+    return TabScratch(np.zeros((3, 2), np.int64), np.zeros((3, maxc, 32)), np.zeros(32), np.zeros(32),
+                      np.zeros(3), np.zeros(3), np.zeros(n_values))
+
+
 # One per path: the images of one thread's blocks (``blocks``), in order; ``a0``, ``e0`` the segments'
-# starts and vectors (M, 3), ``vals`` their 9 values, ``maxc`` bounds the cells a footprint spans per axis.
+# starts and vectors (M, 3), ``vals`` their 9 values.
 
 @njit(cache=True, nogil=True)
 def run_gauss(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images,
-              blocks: np.ndarray, maxc: int, etab: np.ndarray) -> None:
-    ibuf = np.zeros((3, 2), np.int64)
-    a = np.empty(3)
-    e = np.empty(3)
-    v = np.empty(vals.shape[1])
+              blocks: np.ndarray, sc: TabScratch, etab: np.ndarray) -> None:
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
-            load_segment(a0, e0, vals, im, r, a, e, v)
-            seg_gauss_point(a, e, v, out, g, p, etab, ibuf)
+            load_segment(a0, e0, vals, im, r, sc.a, sc.e, sc.v)
+            seg_gauss_point(sc.a, sc.e, sc.v, out, g, p, etab, sc.ibuf)
 
 
 @njit(cache=True, nogil=True)
 def run_gauss3_tab(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray,
-                   im: Images, blocks: np.ndarray, maxc: int, etab: np.ndarray) -> None:
-    s3 = TabScratch(np.zeros((3, 2), np.int64), np.empty((3, maxc, 32)), np.empty(32), np.empty(32))
-    a = np.empty(3)
-    e = np.empty(3)
-    v = np.empty(vals.shape[1])
+                   im: Images, blocks: np.ndarray, sc: TabScratch, etab: np.ndarray) -> None:
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
-            load_segment(a0, e0, vals, im, r, a, e, v)
-            seg_gauss_point3_tab(a, e, v, out, g, p, etab, s3)
+            load_segment(a0, e0, vals, im, r, sc.a, sc.e, sc.v)
+            seg_gauss_point3_tab(sc.a, sc.e, sc.v, out, g, p, etab, sc)
 
 
 @njit(cache=True, nogil=True)
 def run_gauss3(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images,
-               blocks: np.ndarray, maxc: int, cf: np.ndarray) -> None:
-    n3 = maxc * maxc * maxc
-    s3 = PolyScratch(np.zeros((3, 2), np.int64), np.empty(n3), np.empty(n3), np.empty(n3),
-                     np.empty((maxc * maxc, 4), np.int64), np.zeros(3 * maxc * 32), np.empty(32), np.empty(n3))
-    a = np.empty(3)
-    e = np.empty(3)
-    v = np.empty(vals.shape[1])
+               blocks: np.ndarray, sc: PolyScratch, cf: np.ndarray) -> None:
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
-            load_segment(a0, e0, vals, im, r, a, e, v)
-            seg_gauss_point3(a, e, v, out, g, p, cf, s3)
+            load_segment(a0, e0, vals, im, r, sc.a, sc.e, sc.v)
+            seg_gauss_point3(sc.a, sc.e, sc.v, out, g, p, cf, sc)

@@ -13,9 +13,11 @@ One compiled function per deposit rule (:mod:`demcg.engine.dispatch` picks it), 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
 from .. import kfuncs as kf
 from .geometry import add_row, axis_range, image_point
@@ -264,13 +266,25 @@ def point_gauss3(y0: float, y1: float, y2: float, v: np.ndarray, out: Out, g: Gr
 
 
 # ----------------------------------------------------------------------------------------- drivers
-# One per rule: the images of one thread's blocks (``blocks``), in order. ``maxc`` bounds the cells a
-# footprint spans along any axis (the scratch size).
+class PointScratch(NamedTuple):
+    """Per-thread scratch of the point drivers (allocated by the caller: the drivers allocate nothing)."""
+
+    buf: NDArray[np.float64]  #: (3, 2, maxc) per-axis squared offsets and factors
+    ibuf: NDArray[np.int64]  #: (3, 2) per-axis cell ranges
+    v: NDArray[np.float64]  #: (K,) one item's values
+
+
+def point_scratch(maxc: int, n_values: int) -> PointScratch:
+    """Scratch for footprints of up to ``maxc`` cells per axis and items of ``n_values`` values."""
+    return PointScratch(np.zeros((3, 2, maxc)), np.zeros((3, 2), np.int64), np.zeros(n_values))
+
+
+# One per rule: the images of one thread's blocks (``blocks``), in order.
 
 @njit(cache=True, nogil=True)
-def run_bin(pos: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images,
-            blocks: np.ndarray, maxc: int) -> None:
-    v = np.empty(vals.shape[1])
+def run_bin(pos: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images, blocks: np.ndarray,
+            sc: PointScratch) -> None:
+    v = sc.v
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
             m = im.item[r]
@@ -281,45 +295,39 @@ def run_bin(pos: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray,
 
 
 @njit(cache=True, nogil=True)
-def run_cell(pos: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images,
-             blocks: np.ndarray, maxc: int) -> None:
-    buf = np.zeros((3, 2, maxc))
-    ibuf = np.zeros((3, 2), np.int64)
-    v = np.empty(vals.shape[1])
+def run_cell(pos: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images, blocks: np.ndarray,
+             sc: PointScratch) -> None:
+    v = sc.v
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
             m = im.item[r]
             for k in range(vals.shape[1]):
                 v[k] = vals[m, k]
             y0, y1, y2 = image_point(pos, im, r)
-            point_cell(y0, y1, y2, v, out, g, p, buf, ibuf)
+            point_cell(y0, y1, y2, v, out, g, p, sc.buf, sc.ibuf)
 
 
 @njit(cache=True, nogil=True)
 def run_sphere(pos: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images,
-               blocks: np.ndarray, maxc: int) -> None:
-    buf = np.zeros((3, 2, maxc))
-    ibuf = np.zeros((3, 2), np.int64)
-    v = np.empty(vals.shape[1])
+               blocks: np.ndarray, sc: PointScratch) -> None:
+    v = sc.v
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
             m = im.item[r]
             for k in range(vals.shape[1]):
                 v[k] = vals[m, k]
             y0, y1, y2 = image_point(pos, im, r)
-            point_sphere(y0, y1, y2, v, out, g, p, buf, ibuf)
+            point_sphere(y0, y1, y2, v, out, g, p, sc.buf, sc.ibuf)
 
 
 @njit(cache=True, nogil=True)
 def run_gauss3(pos: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images,
-               blocks: np.ndarray, maxc: int) -> None:
-    buf = np.zeros((3, 2, maxc))
-    ibuf = np.zeros((3, 2), np.int64)
-    v = np.empty(vals.shape[1])
+               blocks: np.ndarray, sc: PointScratch) -> None:
+    v = sc.v
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
             m = im.item[r]
             for k in range(vals.shape[1]):
                 v[k] = vals[m, k]
             y0, y1, y2 = image_point(pos, im, r)
-            point_gauss3(y0, y1, y2, v, out, g, p, buf, ibuf)
+            point_gauss3(y0, y1, y2, v, out, g, p, sc.buf, sc.ibuf)

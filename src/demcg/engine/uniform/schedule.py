@@ -152,9 +152,10 @@ def _executor(workers: int) -> ThreadPoolExecutor:
         return _pool
 
 
-def run(driver: Callable[..., None], lead: Sequence[Any], im: Images, trail: Sequence[Any], nb1: int,
-        nb2: int) -> None:
-    """Run ``driver(*lead, im, blocks, *trail)`` over the four colours, each colour's block lists in parallel.
+def run(driver: Callable[..., None], lead: Sequence[Any], im: Images, scratch: Callable[[], Any],
+        trail: Sequence[Any], nb1: int, nb2: int) -> None:
+    """Run ``driver(*lead, im, blocks, scratch(), *trail)`` over the four colours, each colour's block lists in
+    parallel (one scratch per list).
 
     The first call of a driver in this process runs in the calling thread (so that a compilation, or the
     load from numba's cache, happens there).
@@ -166,12 +167,12 @@ def run(driver: Callable[..., None], lead: Sequence[Any], im: Images, trail: Seq
         if not lists:
             continue
         if len(lists) == 1:
-            driver(*lead, im, lists[0], *trail)
+            driver(*lead, im, lists[0], scratch(), *trail)
         else:
             pool = _executor(nthreads - 1)
-            futs: list[Future[None]] = [pool.submit(driver, *lead, im, b, *trail) for b in lists[1:]]
+            futs: list[Future[None]] = [pool.submit(driver, *lead, im, b, scratch(), *trail) for b in lists[1:]]
             try:
-                driver(*lead, im, lists[0], *trail)
+                driver(*lead, im, lists[0], scratch(), *trail)
             finally:
                 for f in futs:
                     f.result()

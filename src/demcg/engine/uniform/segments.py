@@ -14,9 +14,11 @@ One compiled function per deposit rule (:mod:`demcg.engine.dispatch` picks it), 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
 from .. import kfuncs as kf
 from .geometry import add_row, axis_range, column_range, load_segment, mercury_axis_range
@@ -227,46 +229,48 @@ def segment_sphere(a: np.ndarray, e: np.ndarray, v: np.ndarray, out: Out, g: Gri
 
 
 # ----------------------------------------------------------------------------------------- drivers
+class SegmentScratch(NamedTuple):
+    """Per-thread scratch of the segment drivers (allocated by the caller: the drivers allocate nothing)."""
+
+    buf: NDArray[np.float64]  #: (3, 32, maxc) per-axis tables (slab intervals, or factors at the nodes)
+    ibuf: NDArray[np.int64]  #: (3, 2) per-axis cell ranges
+    fbuf: NDArray[np.float64]  #: (32,) per-node products of a column
+    a: NDArray[np.float64]  #: (3,) the segment's start [m]
+    e: NDArray[np.float64]  #: (3,) its vector [m]
+    v: NDArray[np.float64]  #: (K,) its values
+
+
+def segment_scratch(maxc: int, n_values: int) -> SegmentScratch:
+    """Scratch for footprints of up to ``maxc`` cells per axis and segments of ``n_values`` values."""
+    return SegmentScratch(np.zeros((3, 32, maxc)), np.zeros((3, 2), np.int64), np.zeros(32), np.zeros(3),
+                          np.zeros(3), np.zeros(n_values))
+
+
 # One per rule: the images of one thread's blocks (``blocks``), in order; ``a0``, ``e0`` the segments'
-# starts and vectors (M, 3), ``maxc`` bounds the cells a footprint spans along any axis.
+# starts and vectors (M, 3).
 
 @njit(cache=True, nogil=True)
 def run_bin(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images,
-            blocks: np.ndarray, maxc: int) -> None:
-    buf = np.zeros((3, 32, maxc))
-    ibuf = np.zeros((3, 2), np.int64)
-    a = np.empty(3)
-    e = np.empty(3)
-    v = np.empty(vals.shape[1])
+            blocks: np.ndarray, sc: SegmentScratch) -> None:
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
-            load_segment(a0, e0, vals, im, r, a, e, v)
-            segment_bin(a, e, v, out, g, p, buf, ibuf)
+            load_segment(a0, e0, vals, im, r, sc.a, sc.e, sc.v)
+            segment_bin(sc.a, sc.e, sc.v, out, g, p, sc.buf, sc.ibuf)
 
 
 @njit(cache=True, nogil=True)
 def run_cell(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images,
-             blocks: np.ndarray, maxc: int) -> None:
-    buf = np.zeros((3, 32, maxc))
-    ibuf = np.zeros((3, 2), np.int64)
-    fbuf = np.empty(32)
-    a = np.empty(3)
-    e = np.empty(3)
-    v = np.empty(vals.shape[1])
+             blocks: np.ndarray, sc: SegmentScratch) -> None:
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
-            load_segment(a0, e0, vals, im, r, a, e, v)
-            segment_cell(a, e, v, out, g, p, buf, ibuf, fbuf)
+            load_segment(a0, e0, vals, im, r, sc.a, sc.e, sc.v)
+            segment_cell(sc.a, sc.e, sc.v, out, g, p, sc.buf, sc.ibuf, sc.fbuf)
 
 
 @njit(cache=True, nogil=True)
 def run_sphere(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray, im: Images,
-               blocks: np.ndarray, maxc: int, mercury_visit: bool) -> None:
-    ibuf = np.zeros((3, 2), np.int64)
-    a = np.empty(3)
-    e = np.empty(3)
-    v = np.empty(vals.shape[1])
+               blocks: np.ndarray, sc: SegmentScratch, mercury_visit: bool) -> None:
     for s in blocks:
         for r in range(im.start[s], im.start[s + 1]):
-            load_segment(a0, e0, vals, im, r, a, e, v)
-            segment_sphere(a, e, v, out, g, p, ibuf, mercury_visit)
+            load_segment(a0, e0, vals, im, r, sc.a, sc.e, sc.v)
+            segment_sphere(sc.a, sc.e, sc.v, out, g, p, sc.ibuf, mercury_visit)

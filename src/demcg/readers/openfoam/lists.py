@@ -251,55 +251,50 @@ def read_list(path: Path, width: int) -> NDArray[np.float64]:
 
 
 @numba.njit(cache=True)
-def _walk(tok: NDArray[np.float64], n: int, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64], int]:
-    """Walk the token stream ``k v.. | k nan v`` of a field-field; return counts, values, error.
-
-    error is 0 on success, else 1 + the index of the bad entry.
-    """
-    counts = np.zeros(n, np.int64)
-    starts = np.zeros(n, np.int64)
-    unif = np.zeros(n, np.bool_)
+def _scan(tok: NDArray[np.float64], n: int,
+          width: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], int]:
+    """Walk the token stream ``k v.. | k nan v`` of a field-field: per entry its count, the token index of its
+    first value and 1 if it is uniform (``k{v}``); error 0 on success, else 1 + the index of the bad entry
+    (one allocation type only: little to compile)."""
+    counts = np.empty(n, np.int64)
+    starts = np.empty(n, np.int64)
+    unif = np.empty(n, np.int64)
     pos = np.int64(0)
-    total = np.int64(0)
     ntok = tok.shape[0]
     for e in range(n):
         if pos >= ntok:
-            return counts, np.zeros((0, width)), e + 1
+            return counts, starts, unif, e + 1
         kf = tok[pos]
         if not (kf >= 0.0) or kf != np.floor(kf) or kf > 2147483647.0:
-            return counts, np.zeros((0, width)), e + 1
+            return counts, starts, unif, e + 1
         k = np.int64(kf)
         counts[e] = k
         uniform = pos + 1 < ntok and np.isnan(tok[pos + 1])
         if not uniform and k * width > ntok - pos - 1:
-            return counts, np.zeros((0, width)), e + 1
+            return counts, starts, unif, e + 1
+        unif[e] = 1 if uniform else 0
         if uniform:
-            unif[e] = True
             starts[e] = pos + 2
             pos += 2 + width
         else:
             starts[e] = pos + 1
             pos += 1 + k * width
         if pos > ntok:
-            return counts, np.zeros((0, width)), e + 1
-        total += k
+            return counts, starts, unif, e + 1
     if pos != ntok:
-        return counts, np.zeros((0, width)), n + 1
-    vals = np.empty((total, width))
-    row = 0
-    for e in range(n):
-        k = counts[e]
-        s = starts[e]
-        if unif[e]:
-            for r in range(k):
-                for c in range(width):
-                    vals[row + r, c] = tok[s + c]
-        else:
-            for r in range(k):
-                for c in range(width):
-                    vals[row + r, c] = tok[s + r * width + c]
-        row += k
-    return counts, vals, 0
+        return counts, starts, unif, n + 1
+    return counts, starts, unif, 0
+
+
+def _walk(tok: NDArray[np.float64], n: int, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64], int]:
+    """Counts, values (sum counts, width) and error (see :func:`_scan`) of a field-field's token stream."""
+    counts, starts, unif, err = _scan(tok, n, width)
+    if err:
+        return counts, np.zeros((0, width)), err
+    entry = np.repeat(np.arange(n), counts)  # the entry of every output row
+    within = np.arange(entry.size) - np.repeat(np.cumsum(counts) - counts, counts)  # row within its entry
+    first = starts[entry] + np.where(unif[entry] != 0, 0, within * width)  # token of the row's first value
+    return counts, tok[first[:, None] + np.arange(width)], 0
 
 
 def parse_field_field_body(f: FoamListFile, width: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
