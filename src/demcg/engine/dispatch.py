@@ -7,9 +7,10 @@ mesh                      item        rules
 ========================  ==========  ===============================================================
 ``"uniform"``             points      ``bin`` (Heaviside binning), ``cell`` (cell-mode kernels),
                                       ``sphere`` (point mode), ``gauss3`` (point-mode Gaussian, 3-D)
-``"uniform"``             segments    ``bin``, ``cell``, ``sphere`` (exact line integrals), ``mercurycg``
-                                      (the same, at MercuryCG's cells only), ``gauss`` (point-mode
-                                      Gaussian, 1-D/2-D), ``gauss3`` and ``gauss3_tab`` (3-D)
+``"uniform"``             segments    ``bin``, ``cell``, ``sphere`` (exact line integrals),
+                                      ``mercury_gauss`` (MercuryCG's Gauss formula), each of these two
+                                      also ``@mercurycg`` (at MercuryCG's cells only); ``gauss``
+                                      (point-mode Gaussian, 1-D/2-D), ``gauss3`` and ``gauss3_tab`` (3-D)
 ``"unstructured"``        snapshot    ``bin`` (exact cell membership), ``smooth`` (kernel at the centres)
 ========================  ==========  ===============================================================
 
@@ -22,7 +23,6 @@ not part of the public ``deposit`` of any mesh.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
@@ -65,7 +65,9 @@ LOOPS: dict[tuple[str, str, str], Any] = {
     ("uniform", "segments", "bin"): Loop(segments.run_bin, segments.segment_scratch),
     ("uniform", "segments", "cell"): Loop(segments.run_cell, segments.segment_scratch),
     ("uniform", "segments", "sphere"): Loop(segments.run_sphere, segments.segment_scratch),
-    ("uniform", "segments", "mercurycg"): Loop(segments.run_sphere, segments.segment_scratch),
+    ("uniform", "segments", "sphere@mercurycg"): Loop(segments.run_sphere, segments.segment_scratch),
+    ("uniform", "segments", "mercury_gauss"): Loop(segments.run_mercury_gauss, segments.segment_scratch),
+    ("uniform", "segments", "mercury_gauss@mercurycg"): Loop(segments.run_mercury_gauss, segments.segment_scratch),
     ("uniform", "segments", "gauss"): Loop(gauss_segments.run_gauss, gauss_segments.tab_scratch),
     ("uniform", "segments", "gauss3"): Loop(gauss_segments.run_gauss3, gauss_segments.poly_scratch),
     ("uniform", "segments", "gauss3_tab"): Loop(gauss_segments.run_gauss3_tab, gauss_segments.tab_scratch),
@@ -110,10 +112,13 @@ def segment_rules(p: FloatArray, dim: int, e: FloatArray, n_values: int,
     polynomial's range, the tabulated path the other ones; every other segment takes the general one.
     """
     fam = _check_visit(p, visit)
-    if visit == VISIT_MERCURYCG:
-        return [("mercurycg", None)]
     if fam != "point":
         return [(fam, None)]
+    at = "@mercurycg" if visit == VISIT_MERCURYCG else ""
+    if int(p[kf.P_KIND]) == kf.KIND_GAUSS and p[kf.P_MERCURY] != 0.0:
+        return [("mercury_gauss" + at, None)]
+    if at:
+        return [("sphere" + at, None)]
     if not (int(p[kf.P_KIND]) == kf.KIND_GAUSS and p[kf.P_MERCURY] == 0.0 and dim > 0 and n_values == 9):
         return [("sphere", None)]
     c, w = float(p[kf.P_CUTOFF]), float(p[kf.P_WIDTH])
@@ -133,21 +138,16 @@ def segment_rules(p: FloatArray, dim: int, e: FloatArray, n_values: int,
     return [(rule, np.flatnonzero(rows)) for rule, rows in found]
 
 
-@functools.lru_cache(maxsize=16)
-def _erf_table(xmax: float) -> FloatArray:
-    return kf.erf_table(xmax)  # type: ignore[no-any-return]
-
-
 def _extra(rule: str, p: FloatArray) -> tuple[Any, ...]:
     """The trailing arguments of a segment rule's driver."""
     if rule in ("gauss", "gauss3_tab"):
-        return (_erf_table(float(p[kf.P_CUTOFF]) / (kf.SQRT2 * float(p[kf.P_WIDTH])) + 0.1),)
+        return (kf.erf_table(float(p[kf.P_CUTOFF]) / (kf.SQRT2 * float(p[kf.P_WIDTH])) + 0.1),)
     if rule == "gauss3":
         cf = erf_poly_coeffs(float(p[kf.P_CUTOFF]) / (math.sqrt(2.0) * float(p[kf.P_WIDTH])))
         assert cf.shape[0] == ERF_POLY_DEG + 1
         return (cf,)
-    if rule in ("sphere", "mercurycg"):
-        return (rule == "mercurycg",)
+    if rule.startswith(("sphere", "mercury_gauss")):
+        return (rule.endswith("@mercurycg"),)
     return ()
 
 

@@ -22,6 +22,7 @@ Vectors handed to these functions are always 3-vectors; components along average
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -221,6 +222,18 @@ def mercury_gauss_line(p: np.ndarray, dx: float, dy: float, dz: float, ex: float
 @njit(cache=True)
 def line_weight_point(p: np.ndarray, dx: float, dy: float, dz: float, ex: float, ey: float, ez: float,
                       D: int) -> float:
+    """Point-mode line integral int_0^1 G(d - s e) ds [1/m^D]: :func:`mercury_gauss_line` for
+    ``Gaussian(mercury_compatible=True)``, else :func:`line_weight_exact`."""
+    if D == 0:
+        return 1.0
+    if p[4] != 0.0 and int(p[0]) == KIND_GAUSS:
+        return mercury_gauss_line(p, dx, dy, dz, ex, ey, ez, D)
+    return line_weight_exact(p, dx, dy, dz, ex, ey, ez, D)
+
+
+@njit(cache=True)
+def line_weight_exact(p: np.ndarray, dx: float, dy: float, dz: float, ex: float, ey: float, ez: float,
+                      D: int) -> float:
     """Point-mode line integral int_0^1 G(d - s e) ds, exact for the truncated kernel [1/m^D].
 
     ``d = x - a`` is the evaluation point relative to the segment start ``a``; ``e = b - a``.
@@ -228,8 +241,6 @@ def line_weight_point(p: np.ndarray, dx: float, dy: float, dz: float, ex: float,
     """
     if D == 0:
         return 1.0
-    if p[4] != 0.0 and int(p[0]) == KIND_GAUSS:
-        return mercury_gauss_line(p, dx, dy, dz, ex, ey, ez, D)
     c = p[2]
     L2 = ex * ex + ey * ey + ez * ez
     d2 = dx * dx + dy * dy + dz * dz
@@ -349,12 +360,15 @@ ERF_INV_DX = 64.0
 ERF_XMAX = 6.0  # rows beyond are not needed: erf(6) = 1 - 2e-17
 
 
-@njit(cache=True)
+@functools.lru_cache(maxsize=16)
 def erf_table(xmax: float) -> np.ndarray:
-    """Taylor coefficients of erf about x_m = m / 64, m = 0 .. ceil(min(xmax, 6) * 64) + 1 (rows)."""
+    """Taylor coefficients of erf about x_m = m / 64, m = 0 .. ceil(min(xmax, 6) * 64) + 1 (rows), read-only.
+
+    Plain Python (a few hundred rows, once per cutoff): libm's erf and exp, as the compiled code would call.
+    """
     n = int(math.ceil(min(xmax, ERF_XMAX) * ERF_INV_DX)) + 2
     tab = np.zeros((n, 8))
-    h = np.zeros(ERF_DEG + 1)
+    h = [0.0] * (ERF_DEG + 1)
     for m in range(n):
         x0 = m / ERF_INV_DX
         # d^k/dx^k erf(x) = 2/sqrt(pi) (-1)^(k-1) H_{k-1}(x) exp(-x^2), Hermite H by recurrence
@@ -370,6 +384,7 @@ def erf_table(xmax: float) -> np.ndarray:
             fact *= k
             tab[m, k] = sgn * g * h[k - 1] / fact
             sgn = -sgn
+    tab.setflags(write=False)
     return tab
 
 

@@ -7,8 +7,10 @@ One compiled function per deposit rule (:mod:`demcg.engine.dispatch` picks it), 
 * ``bin``: Heaviside binning, the segment shared among the cells it crosses by the length inside each;
 * ``cell``: cell-mode kernels, Gauss-Legendre quadrature in s of the per-axis cell averages;
 * ``sphere``: point-mode kernels, the exact line integral at each cell centre (closed forms in
-  :mod:`demcg.engine.kfuncs`; MercuryCG's Gauss formula for ``Gaussian(mercury_compatible=True)``), with
-  MercuryCG's visiting rule as a run-time flag.
+  :mod:`demcg.engine.kfuncs`);
+* ``mercury_gauss``: MercuryCG's Gauss formula (``Gaussian(mercury_compatible=True)``).
+
+The last two take MercuryCG's visiting rule as a run-time flag.
 """
 
 from __future__ import annotations
@@ -221,10 +223,38 @@ def segment_sphere(a: np.ndarray, e: np.ndarray, v: np.ndarray, out: Out, g: Gri
                     wgt = pref * math.exp(-0.5 * q2 / (w * w)) * (
                         math.erf(L * (s_hi - s0) / ws2) - math.erf(L * (s_lo - s0) / ws2))
                 else:
-                    wgt = kf.line_weight_point(p, dx, dy, dz, e[0], e[1], e[2], D)
+                    wgt = kf.line_weight_exact(p, dx, dy, dz, e[0], e[1], e[2], D)
                     if wgt == 0.0:
                         continue
                     wgt *= g.inv_vavg
+                add_row(out.flat, (row + kk) * nch + out.ch0, wgt, v)
+
+
+@njit(cache=True, fastmath=True)
+def segment_mercury_gauss(a: np.ndarray, e: np.ndarray, v: np.ndarray, out: Out, g: Grid, p: np.ndarray,
+                          ibuf: np.ndarray, mercury_visit: bool) -> None:
+    """MercuryCG's Gauss line-integral formula (``Gaussian(mercury_compatible=True)``,
+    :func:`~demcg.engine.kfuncs.mercury_gauss_line`) at every cell centre within its reach (sqrt(2)
+    cutoffs) or, with ``mercury_visit``, at the cells MercuryCG visits."""
+    c = p[kf.P_CUTOFF] if mercury_visit else _reach(p)
+    if not _box(a, e, c, g, ibuf, mercury_visit):
+        return
+    D = g.dim
+    glo = g.lo
+    gh = g.h
+    res = g.res
+    nch = out.nch
+    for i in range(ibuf[0, 0], ibuf[0, 1] + 1):
+        dx = (glo[0] + (i + 0.5) * gh[0] - a[0]) if res[0] else 0.0
+        for j in range(ibuf[1, 0], ibuf[1, 1] + 1):
+            dy = (glo[1] + (j + 0.5) * gh[1] - a[1]) if res[1] else 0.0
+            row = (i * g.n[1] + j) * g.n[2]
+            for kk in range(ibuf[2, 0], ibuf[2, 1] + 1):
+                dz = (glo[2] + (kk + 0.5) * gh[2] - a[2]) if res[2] else 0.0
+                wgt = kf.mercury_gauss_line(p, dx, dy, dz, e[0], e[1], e[2], D) if D > 0 else 1.0
+                if wgt == 0.0:
+                    continue
+                wgt *= g.inv_vavg
                 add_row(out.flat, (row + kk) * nch + out.ch0, wgt, v)
 
 
@@ -274,3 +304,12 @@ def run_sphere(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, out: Out, g: Gr
         for r in range(im.start[s], im.start[s + 1]):
             load_segment(a0, e0, vals, im, r, sc.a, sc.e, sc.v)
             segment_sphere(sc.a, sc.e, sc.v, out, g, p, sc.ibuf, mercury_visit)
+
+
+@njit(cache=True, nogil=True)
+def run_mercury_gauss(a0: np.ndarray, e0: np.ndarray, vals: np.ndarray, out: Out, g: Grid, p: np.ndarray,
+                      im: Images, blocks: np.ndarray, sc: SegmentScratch, mercury_visit: bool) -> None:
+    for s in blocks:
+        for r in range(im.start[s], im.start[s + 1]):
+            load_segment(a0, e0, vals, im, r, sc.a, sc.e, sc.v)
+            segment_mercury_gauss(sc.a, sc.e, sc.v, out, g, p, sc.ibuf, mercury_visit)
