@@ -1,8 +1,8 @@
-"""Race-free parallel scheduling of the uniform-grid loops (numpy, no compilation).
+"""Race-free parallel scheduling of the uniform-grid loops.
 
 Periodic directions are handled by explicit images: every item (a point, or a segment given by its bounding
 box) is expanded into the images (shifts -L, 0, +L along each periodic resolved axis) whose footprint meets
-the grid (:func:`images`).
+the grid (:func:`images`: one small compiled loop, :func:`_expand`, shared by every path; sorting by numpy).
 
 Parallelism without races: the images are sorted into blocks of ``slab_w`` cells along the grid axis with
 the most cells and ``w2`` cells along the next one, both wider than any footprint; the blocks are coloured
@@ -28,6 +28,7 @@ from typing import Any
 
 import numba
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from .records import Grid, Images
@@ -56,9 +57,51 @@ def _second_axis(g: Grid, sa: int, span: float) -> tuple[int, int]:
     return ax2, int(math.ceil(span / g.h[ax2])) + 2
 
 
-def _cell_index(x: FloatArray, lo: float, h: float, n: int) -> IntArray:
-    """``floor((x - lo) / h)`` clipped to the cells [0, n - 1]."""
-    return np.clip(np.floor((x - lo) / h), 0, n - 1).astype(np.int64)
+@njit(cache=True, nogil=True)
+def _expand(cmin: FloatArray, cmax: FloatArray, reach: float, g: Grid, shifts: FloatArray, blocking: IntArray,
+            item: IntArray, sidx: IntArray, key: IntArray) -> int:
+    """The images (item, shift) whose footprint meets the grid, item-major, with their sort keys
+    ``block * cells + the cell of the box's lower corner``; ``blocking`` = (sa, slab_w, ax2, w2, nb2).
+
+    Writes at most ``item.size`` images and returns how many there are (call again with larger outputs if
+    that is more). Compiled once for every path (it allocates nothing).
+    """
+    sa, slab_w, ax2, w2, nb2 = blocking[0], blocking[1], blocking[2], blocking[3], blocking[4]
+    lo, h, n, res = g.lo, g.h, g.n, g.res
+    ncell = n[0] * n[1] * n[2]
+    cap = item.shape[0]
+    cnt = 0
+    for i in range(cmin.shape[0]):
+        for c in range(shifts.shape[0]):
+            ok = True
+            for k in range(3):
+                if res[k]:
+                    if (cmax[i, k] + shifts[c, k] + reach < lo[k]
+                            or cmin[i, k] + shifts[c, k] - reach > lo[k] + n[k] * h[k]):
+                        ok = False
+            if not ok:
+                continue
+            if cnt < cap:
+                flat = 0
+                for k in range(3):
+                    jk = 0
+                    if res[k]:
+                        jk = min(max(int(math.floor((cmin[i, k] + shifts[c, k] - lo[k]) / h[k])), 0), n[k] - 1)
+                    flat = flat * n[k] + jk
+                j0 = 0
+                if res[sa]:
+                    j0 = min(max(int(math.floor((cmin[i, sa] + shifts[c, sa] - reach - lo[sa]) / h[sa])), 0),
+                             n[sa] - 1)
+                blk = j0 // slab_w
+                if ax2 >= 0:
+                    j2 = min(max(int(math.floor((cmin[i, ax2] + shifts[c, ax2] - reach - lo[ax2]) / h[ax2])), 0),
+                             n[ax2] - 1)
+                    blk = blk * nb2 + j2 // w2
+                item[cnt] = i
+                sidx[cnt] = c
+                key[cnt] = blk * ncell + flat
+            cnt += 1
+    return cnt
 
 
 def images(cmin: FloatArray, cmax: FloatArray, reach: float, span: float, g: Grid, periodic: NDArray[np.bool_],
@@ -71,70 +114,48 @@ def images(cmin: FloatArray, cmax: FloatArray, reach: float, span: float, g: Gri
     along any axis (+ a margin).
     """
     ax2, w2 = _second_axis(g, sa, span)
-    lo, h, n, res = g.lo, g.h, g.n, g.res
-    hi = lo + n * h
+    n = g.n
     nb1 = int(n[sa]) // slab_w + 1
     nb2 = int(n[ax2]) // w2 + 1 if ax2 >= 0 else 1
     ncell = int(n[0] * n[1] * n[2])
-    axes = [(k, period[k]) if res[k] and periodic[k] else (k, None) for k in range(3)]
-    items: list[IntArray] = []
-    shifts: list[FloatArray] = []
-    keys: list[IntArray] = []
-    for combo in itertools.product(*[(-1.0, 0.0, 1.0) if L is not None else (0.0,) for _, L in axes]):
-        sh = np.array([c * L if L is not None else 0.0 for c, (_, L) in zip(combo, axes, strict=True)])
-        ok = np.ones(cmin.shape[0], dtype=bool)
-        for k in range(3):
-            if res[k]:
-                ok &= ~((cmax[:, k] + sh[k] + reach < lo[k]) | (cmin[:, k] + sh[k] - reach > hi[k]))
-        idx = np.flatnonzero(ok)
-        x = cmin[idx] + sh
-        flat = np.zeros(idx.size, np.int64)
-        for k in range(3):
-            flat *= int(n[k])
-            if res[k]:
-                flat += _cell_index(x[:, k], lo[k], h[k], int(n[k]))
-        blk = (_cell_index(x[:, sa] - reach, lo[sa], h[sa], int(n[sa])) if res[sa] else 0) // slab_w
-        if ax2 >= 0:
-            blk = blk * nb2 + _cell_index(x[:, ax2] - reach, lo[ax2], h[ax2], int(n[ax2])) // w2
-        items.append(idx)
-        shifts.append(np.broadcast_to(sh, (idx.size, 3)))
-        keys.append(blk * ncell + flat)
-    key = np.concatenate(keys)
-    order = np.argsort(key, kind="stable")
-    start = np.searchsorted(key[order], np.arange(nb1 * nb2 + 1, dtype=np.int64) * ncell).astype(np.int64)
-    im = Images(np.ascontiguousarray(np.concatenate(items)[order]),
-                np.ascontiguousarray(np.concatenate(shifts)[order]), start)
-    maxc = max(1, max(int(math.ceil(span / h[k])) + 3 for k in range(3)))
+    # the shifts -L, 0, +L along the periodic resolved axes (every combination)
+    choices = [(-1.0, 0.0, 1.0) if g.res[k] and periodic[k] else (0.0,) for k in range(3)]
+    shifts = np.ascontiguousarray(np.array(list(itertools.product(*choices))) * np.where(g.res & periodic, period, 0.0))
+    blocking = np.array([sa, slab_w, ax2, w2, nb2], np.int64)
+    cap = cmin.shape[0] * min(shifts.shape[0], 2) + 64
+    while True:
+        item = np.empty(cap, np.int64)
+        sidx = np.empty(cap, np.int64)
+        key = np.empty(cap, np.int64)
+        cnt = _expand(cmin, cmax, reach, g, shifts, blocking, item, sidx, key)
+        if cnt <= cap:
+            break
+        cap = cnt
+    order = np.argsort(key[:cnt])  # introsort: deterministic for the same input
+    start = np.searchsorted(key[:cnt][order], np.arange(nb1 * nb2 + 1, dtype=np.int64) * ncell).astype(np.int64)
+    im = Images(np.ascontiguousarray(item[:cnt][order]), np.ascontiguousarray(shifts[sidx[:cnt][order]]), start)
+    maxc = max(1, max(int(math.ceil(span / g.h[k])) + 3 for k in range(3)))
     return im, nb1, nb2, maxc
 
 
-def _colour_lists(start: IntArray, nb1: int, nb2: int, colour: int, nbins: int) -> list[IntArray]:
-    """The non-empty blocks of one colour split into at most ``nbins`` lists of about equal image counts
-    (greedy, largest first; beyond 4096 blocks in a snake order of the sorted counts)."""
+def _colour_lists(counts: list[int], nb1: int, nb2: int, colour: int, nbins: int) -> list[IntArray]:
+    """The non-empty blocks of one colour (``counts``: images per block) split into at most ``nbins`` lists
+    of about equal image counts (greedy, largest first: Python lists, for the tens to thousands of blocks
+    of a colour)."""
     c1, c2 = colour // 2, colour % 2
-    n1 = (nb1 - c1 + 1) // 2
-    n2 = (nb2 - c2 + 1) // 2
-    t = np.arange(n1 * n2, dtype=np.int64)
-    ids = (2 * (t // n2) + c1) * nb2 + 2 * (t % n2) + c2
-    cnt = start[ids + 1] - start[ids]
-    ids, cnt = ids[cnt > 0], cnt[cnt > 0]
-    if ids.size == 0:
+    ids = [s for b1 in range(c1, nb1, 2) for s in range(b1 * nb2 + c2, (b1 + 1) * nb2, 2) if counts[s] > 0]
+    if not ids:
         return []
-    if nbins <= 1 or ids.size == 1:
-        return [ids]
-    nbins = min(nbins, int(ids.size))
-    order = np.argsort(-cnt, kind="stable")
-    owner = np.empty(ids.size, np.int64)
-    if ids.size <= 4096:
-        load = [0] * nbins
-        for q in order.tolist():
-            b = load.index(min(load))
-            owner[q] = b
-            load[b] += int(cnt[q]) + 1
-    else:
-        r = np.arange(ids.size) % (2 * nbins)
-        owner[order] = np.where(r < nbins, r, 2 * nbins - 1 - r)
-    return [ids[owner == b] for b in range(nbins) if np.any(owner == b)]
+    if nbins <= 1 or len(ids) == 1:
+        return [np.array(ids, np.int64)]
+    nbins = min(nbins, len(ids))
+    load = [0] * nbins
+    owner = {}
+    for s in sorted(ids, key=lambda s: -counts[s]):  # stable: equal counts keep their order
+        b = load.index(min(load))
+        owner[s] = b
+        load[b] += counts[s] + 1
+    return [np.array([s for s in ids if owner[s] == b], np.int64) for b in range(nbins)]
 
 
 _pool: ThreadPoolExecutor | None = None
@@ -162,8 +183,9 @@ def run(driver: Callable[..., None], lead: Sequence[Any], im: Images, scratch: C
     """
     nthreads = numba.get_num_threads()
     serial = nthreads <= 1 or not getattr(driver, "signatures", True)
+    counts = np.diff(im.start).tolist()
     for colour in range(4):
-        lists = _colour_lists(im.start, nb1, nb2, colour, 1 if serial else nthreads)
+        lists = _colour_lists(counts, nb1, nb2, colour, 1 if serial else nthreads)
         if not lists:
             continue
         if len(lists) == 1:
