@@ -61,7 +61,6 @@ from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
@@ -246,69 +245,6 @@ def _images(pos: FloatArray, snapshot: Snapshot, res: NDArray[np.bool_], lo: Flo
 _KIND_CODE = {"gauss": 0, "lucy": 1, "linear": 2}
 
 
-@njit(cache=True)
-def _grid_gradient_sums(q: NDArray[np.float64], src: NDArray[np.int64], mass: NDArray[np.float64],
-                        mv: NDArray[np.float64], glo: NDArray[np.float64], gh: NDArray[np.float64],
-                        gn: NDArray[np.int64], res: NDArray[np.bool_], kind: int, A: float, c: float, w: float,
-                        rho: NDArray[np.float64], grho: NDArray[np.float64], gmom: NDArray[np.float64]) -> None:
-    """Compiled deposit of m G, m grad G and m v (x) grad G on the cell centres of a uniform grid.
-
-    ``q`` (K, 3) particle images (zero along averaged axes), ``src`` their particle rows; outputs are
-    (nx, ny, nz), (nx, ny, nz, 3) and (nx, ny, nz, 3, 3) arrays (serial loop: no write races).
-    """
-    c2 = c * c
-    lo = np.zeros(3, np.int64)
-    hi = np.zeros(3, np.int64)
-    r = np.zeros(3)
-    for t in range(q.shape[0]):
-        ok = True
-        for k in range(3):
-            if res[k]:
-                a = int(math.ceil((q[t, k] - c - glo[k]) / gh[k] - 0.5))
-                b = int(math.floor((q[t, k] + c - glo[k]) / gh[k] - 0.5))
-                lo[k] = max(a, 0)
-                hi[k] = min(b, gn[k] - 1)
-                if hi[k] < lo[k]:
-                    ok = False
-            else:
-                lo[k] = 0
-                hi[k] = 0
-        if not ok:
-            continue
-        p = src[t]
-        m = mass[p]
-        for i in range(lo[0], hi[0] + 1):
-            r[0] = glo[0] + (i + 0.5) * gh[0] - q[t, 0] if res[0] else 0.0
-            for j in range(lo[1], hi[1] + 1):
-                r[1] = glo[1] + (j + 0.5) * gh[1] - q[t, 1] if res[1] else 0.0
-                for kk in range(lo[2], hi[2] + 1):
-                    r[2] = glo[2] + (kk + 0.5) * gh[2] - q[t, 2] if res[2] else 0.0
-                    r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
-                    if r2 >= c2:
-                        continue
-                    if kind == 0:
-                        g = A * math.exp(-0.5 * r2 / (w * w))
-                        fac = -g / (w * w)
-                    else:
-                        rr = math.sqrt(r2)
-                        x = rr / c
-                        om = 1.0 - x
-                        if kind == 1:
-                            g = A * (1.0 + 3.0 * x) * om * om * om
-                            fac = -12.0 * A * om * om / c2
-                        else:
-                            g = A * om
-                            fac = -A / (c * rr) if rr > 0.0 else 0.0
-                    rho[i, j, kk] += m * g
-                    for b_ in range(3):
-                        if not res[b_]:
-                            continue
-                        dgb = fac * r[b_]
-                        grho[i, j, kk, b_] += m * dgb
-                        for a_ in range(3):
-                            gmom[i, j, kk, a_, b_] += mv[p, a_] * dgb
-
-
 def gradient_sums(snapshot: Snapshot, mesh: MeshBase, kernel: Any, chunk: int | None = None,
                   max_pairs: int = 2_000_000, method: str = "auto") -> GradientSums:
     """Kernel-gradient sums of one snapshot on ``mesh``'s evaluation points (see :class:`GradientSums`).
@@ -363,18 +299,15 @@ def gradient_sums(snapshot: Snapshot, mesh: MeshBase, kernel: Any, chunk: int | 
         return out
     m = part.mass
     mv = part.mass[:, None] * part.velocity
+    from ..engine.dispatch import LOOPS, gradient_rule
     from ..grid import UniformGrid
 
-    if method not in ("auto", "grid", "pairs"):
-        raise ParameterError(f"method must be auto, grid or pairs, got {method!r}")
-    if method == "grid" and not isinstance(mesh, UniformGrid):
-        raise ParameterError("method='grid' needs a UniformGrid")
-    if isinstance(mesh, UniformGrid) and method != "pairs":
+    if gradient_rule(isinstance(mesh, UniformGrid), method) == "grid" and isinstance(mesh, UniformGrid):
         shp = mesh.shape3
         rho = np.zeros(shp)
         grho = np.zeros((*shp, 3))
         gmom = np.zeros((*shp, 3, 3))
-        _grid_gradient_sums(np.ascontiguousarray(q), np.ascontiguousarray(src, dtype=np.int64),
+        LOOPS["uniform", "gradients", "grid"](np.ascontiguousarray(q), np.ascontiguousarray(src, dtype=np.int64),
                             np.ascontiguousarray(m), np.ascontiguousarray(mv),
                             np.ascontiguousarray(mesh.lower, dtype=np.float64),
                             np.ascontiguousarray(mesh.spacing, dtype=np.float64),

@@ -11,11 +11,13 @@ mesh                      item        rules
                                       ``mercury_gauss`` (MercuryCG's Gauss formula), each of these two
                                       also ``@mercurycg`` (at MercuryCG's cells only); ``gauss``
                                       (point-mode Gaussian, 1-D/2-D), ``gauss3`` and ``gauss3_tab`` (3-D)
+``"uniform"``             gradients   ``grid`` (kernel-gradient sums for the rheology, compiled); any
+                                      other mesh, or ``method="pairs"``: cKDTree pairs (numpy)
 ``"unstructured"``        snapshot    ``bin`` (exact cell membership), ``smooth`` (kernel at the centres)
 ========================  ==========  ===============================================================
 
-:func:`point_rule`, :func:`segment_rules` and :func:`unstructured_rule` are the only functions that read
-a kernel to choose; the loops themselves take no mode flag, so the first call of a rule compiles only
+:func:`point_rule`, :func:`segment_rules`, :func:`unstructured_rule` and :func:`gradient_rule` are the only
+functions that choose; the loops themselves take no mode flag, so the first call of a rule compiles only
 that rule's loop. The visiting rule (``visit``) is :data:`VISIT_KERNEL` (every cell within the kernel's
 reach) except for the MercuryCG comparison (:data:`VISIT_MERCURYCG`, see :func:`mercurycg_visit`); it is
 not part of the public ``deposit`` of any mesh.
@@ -34,7 +36,7 @@ from ..errors import ParameterError
 from . import kfuncs as kf
 from .items import Items
 from .sums import Sums
-from .uniform import Loop, gauss_segments, points, segments
+from .uniform import Loop, gauss_segments, gradients, points, segments
 from .uniform import deposit_points as _run_points
 from .uniform import deposit_segments as _run_segments
 from .uniform.records import Grid, Out
@@ -48,7 +50,7 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 
 __all__ = ["LOOPS", "VISIT_KERNEL", "VISIT_MERCURYCG", "point_rule", "segment_rules", "unstructured_rule",
-           "deposit_uniform", "deposit_unstructured", "mercurycg_visit", "is_heaviside"]
+           "gradient_rule", "deposit_uniform", "deposit_unstructured", "mercurycg_visit", "is_heaviside"]
 
 #: every cell within the kernel's reach
 VISIT_KERNEL = "kernel"
@@ -71,6 +73,7 @@ LOOPS: dict[tuple[str, str, str], Any] = {
     ("uniform", "segments", "gauss"): Loop(gauss_segments.run_gauss, gauss_segments.tab_scratch),
     ("uniform", "segments", "gauss3"): Loop(gauss_segments.run_gauss3, gauss_segments.poly_scratch),
     ("uniform", "segments", "gauss3_tab"): Loop(gauss_segments.run_gauss3_tab, gauss_segments.tab_scratch),
+    ("uniform", "gradients", "grid"): gradients.grid_gradient_sums,
     ("unstructured", "snapshot", "bin"): deposit_heaviside,
     ("unstructured", "snapshot", "smooth"): deposit_smooth,
 }
@@ -180,6 +183,16 @@ def mercurycg_visit(kernel: Any) -> str:
     """The visiting rule that reproduces MercuryCG with ``kernel``: its own cells for point-mode kernels
     (where its Gauss formula reaches beyond the cutoff), every cell otherwise (binning and cell mode)."""
     return VISIT_MERCURYCG if not kernel.is_binning and kernel.mode == "point" else VISIT_KERNEL
+
+
+def gradient_rule(uniform: bool, method: str = "auto") -> str:
+    """How :func:`demcg.analysis.rheology.gradient_sums` sums kernel gradients: ``"grid"`` (the compiled loop
+    over a uniform grid's cells) or ``"pairs"`` (cKDTree pairs, any mesh), for ``method`` auto, grid or pairs."""
+    if method not in ("auto", "grid", "pairs"):
+        raise ParameterError(f"method must be auto, grid or pairs, got {method!r}")
+    if method == "grid" and not uniform:
+        raise ParameterError("method='grid' needs a UniformGrid")
+    return "grid" if uniform and method != "pairs" else "pairs"
 
 
 def is_heaviside(kernel: Any) -> bool:
