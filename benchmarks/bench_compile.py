@@ -12,7 +12,7 @@ Paths (what each runs, in-process, after the imports):
 * ``demo``: ``demcg demo -q`` (bundled OpenFOAM chute, Gaussian cell mode, 2-D map + 1-D profile, plots);
 * ``profile``: ``demcg profile`` on the LIGGGHTS chute dump (shared/data/liggghts/chute/post, Gaussian
   point mode, 1-D profile along z);
-* ``mercury``: ``demcg.compat.mercurycg_blocks`` on the MercuryDPM chute (XYZ Gauss w0.5 80x40x64, one
+* ``mercury``: ``demcg.validation.mercurycg_blocks`` on the MercuryDPM chute (XYZ Gauss w0.5 80x40x64, one
   snapshot, MercuryCG's visiting rule);
 * ``mesh``: ``demcg fields --openfoam-mesh`` on the bundled OpenFOAM chute (unstructured mesh, Gaussian
   point mode);
@@ -120,7 +120,7 @@ def run_path(path: str, tmp: Path) -> None:
         _cli(["fields", str(demo_case()), "-o", str(tmp / "m"), "--openfoam-mesh", "-w", "1d", "-q"])
     elif path == "mercury":
         import demcg
-        from demcg.compat import mercurycg_blocks, read_stat
+        from demcg.validation import mercurycg_blocks, read_stat
 
         stat = read_stat(MERCURY / "chute.XYZ.Gauss_w0.5.TA.stat")
         snaps = list(demcg.read_series(MERCURY, [0]))

@@ -12,14 +12,32 @@ import re
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import typer
 
-from .. import readers
 from ..errors import ParameterError
-from ..snapshot import Snapshot
+from ..writers.atomic import check_folder, check_target, ensure_folder
+from .options import (
+    bins_option,
+    contacts_option,
+    cutoff_option,
+    kernel_option,
+    mode_option,
+    output_option,
+    quiet_option,
+    reader_options,
+    reconcile_option,
+    sign_option,
+    times_option,
+    width_option,
+    writes_outputs,
+)
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from ..snapshot import Snapshot
 
 AXES = ("x", "y", "z")
 KERNELS = ("heaviside", "gaussian", "gauss", "lucy", "linear")
@@ -28,6 +46,7 @@ KERNELS = ("heaviside", "gaussian", "gauss", "lucy", "linear")
 # ---------------------------------------------------------------------------- option parsing
 def parse_width(text: str | None, snapshot: Snapshot | None = None) -> float | None:
     """``--width``: metres (``0.005``) or multiples of the mean particle diameter (``1d``, ``2.5d``)."""
+    import numpy as np
     if text is None:
         return None
     s = text.strip().lower()
@@ -64,6 +83,7 @@ def parse_grid(text: str) -> tuple[int, int, int]:
 
 def parse_vector(text: str | None, option: str) -> np.ndarray | None:
     """``--lower x,y,z`` -> (3,) floats [m]."""
+    import numpy as np
     if text is None:
         return None
     try:
@@ -88,6 +108,17 @@ def parse_axes(text: str | None) -> tuple[str, ...]:
     return axes
 
 
+def check_averaged_counts(counts: tuple[int, int, int] | None, averaged: tuple[str, ...]) -> None:
+    """Refuse a ``--grid`` that resolves an axis ``--average`` averages out (it would silently become 1 cell)."""
+    if counts is None:
+        return
+    clash = [f"{a} ({counts[AXES.index(a)]} cells)" for a in averaged if counts[AXES.index(a)] != 1]
+    if clash:
+        shape = "x".join("1" if AXES[k] in averaged else str(n) for k, n in enumerate(counts))
+        raise ParameterError(f"--grid resolves {', '.join(clash)} but --average averages "
+                             f"{'it' if len(clash) == 1 else 'them'} out: give --grid {shape}")
+
+
 def parse_axis(text: str) -> int:
     """``--axis y`` -> 1."""
     a = text.strip().lower()
@@ -98,6 +129,8 @@ def parse_axis(text: str) -> int:
 
 def make_kernel(name: str, width: float | None, cutoff: float, mode: str | None) -> Any:
     """Build the kernel of the ``--kernel/--width/--cutoff/--mode`` options."""
+    import numpy as np
+
     from .. import kernels
 
     key = name.strip().lower()
@@ -119,12 +152,14 @@ def make_kernel(name: str, width: float | None, cutoff: float, mode: str | None)
 
 def uniform_grid(snapshot: Snapshot, lower: np.ndarray | None, upper: np.ndarray | None,
                  counts: tuple[int, int, int], average: tuple[str, ...]) -> Any:
-    """A :class:`demcg.grid.UniformGrid` on ``[lower, upper]`` (default: the snapshot's domain).
+    """A :class:`demcg.meshes.uniform.UniformGrid` on ``[lower, upper]`` (default: the snapshot's domain).
 
     ``counts`` are taken along the resolved axes; a 2-D snapshot's empty axis is always averaged over
     the domain thickness.
     """
-    from ..grid import UniformGrid
+    import numpy as np
+
+    from ..meshes.uniform import UniformGrid
 
     lo = snapshot.lower.copy() if lower is None else np.asarray(lower, dtype=np.float64).copy()
     hi = snapshot.upper.copy() if upper is None else np.asarray(upper, dtype=np.float64).copy()
@@ -141,11 +176,11 @@ def uniform_grid(snapshot: Snapshot, lower: np.ndarray | None, upper: np.ndarray
 
 
 def vtk_mesh(path: Path) -> Any:
-    """A :class:`demcg.mesh_vtk.Mesh` from any file pyvista reads."""
+    """A :class:`demcg.meshes.vtk.Mesh` from any file pyvista reads."""
     import pyvista as pv
 
     from ..errors import InputError
-    from ..mesh_vtk import Mesh
+    from ..meshes.vtk import Mesh
 
     if not path.exists():
         raise InputError(path, "no such mesh file")
@@ -157,34 +192,38 @@ def vtk_mesh(path: Path) -> Any:
 
 
 def openfoam_mesh(case: Path) -> Any:
-    """A :class:`demcg.mesh_vtk.OpenFOAMMesh` of the case's own mesh."""
-    from ..mesh_vtk import OpenFOAMMesh
+    """A :class:`demcg.meshes.openfoam.OpenFOAMMesh` of the case's own mesh."""
+    from ..meshes.openfoam import OpenFOAMMesh
 
     return OpenFOAMMesh(case)
 
 
 def _peek(series: Iterator[Snapshot], case: Path) -> tuple[Snapshot, Iterator[Snapshot]]:
+    """The first snapshot, and the whole series again (a :class:`~demcg.readers.SnapshotSeries` keeps its length)."""
+    from .. import readers
+
     try:
-        first = next(series)
+        first = series.peek() if isinstance(series, readers.SnapshotSeries) else next(series)
     except StopIteration:
         from ..errors import InputError
 
         raise InputError(case, "no snapshots for the selected times") from None
-    return first, itertools.chain([first], series)
+    return first, series if isinstance(series, readers.SnapshotSeries) else itertools.chain([first], series)
 
 
 @contextlib.contextmanager
 def _scheduled(scheduler: str | None, case: Path, times: str, first: Snapshot,
-               series: Iterator[Snapshot]) -> Iterator[tuple[Any, Any]]:
+               series: Iterator[Snapshot], options: dict[str, Any] | None = None) -> Iterator[tuple[Any, Any]]:
     """``--scheduler``: a Dask client for the whole command and a series the workers can read."""
-    from ..parallel import SnapshotSeries, check_scheduler, is_serial, open_scheduler
+    from ..readers import SnapshotSeries
+    from ..series.schedulers import check_scheduler, is_serial, open_scheduler
 
     check_scheduler(scheduler)
     if is_serial(scheduler):
         yield None, series
         return
     with open_scheduler(scheduler) as client:
-        yield client, SnapshotSeries(case, times, first=first)
+        yield client, series if isinstance(series, SnapshotSeries) else SnapshotSeries(case, times, first=first, **(options or {}))
 
 
 def _time_label(t: float) -> str:
@@ -219,6 +258,7 @@ def existing_output(stem: Path, n_cells: int, kernel: Any, contacts: str, sign: 
     resumed series never mixes grids or kernels: a mismatch is a :class:`ParameterError`. An unreadable
     file is recomputed.
     """
+    import numpy as np
     import pyvista as pv
 
     from ..fields import kernel_metadata
@@ -262,7 +302,6 @@ def existing_output(stem: Path, n_cells: int, kernel: Any, contacts: str, sign: 
 
 
 # ---------------------------------------------------------------------------- commands
-_KERNEL_HELP = "Kernel: heaviside (cell binning, or top-hat with --width), gaussian, lucy, linear."
 _SCHED_HELP = ("Run on Dask: threads, processes (local clusters) or tcp://HOST:PORT (a running scheduler); "
                "default serial.")
 _RESUME_HELP = ("Continue an interrupted series: keep the per-time files already in the output folder "
@@ -270,44 +309,41 @@ _RESUME_HELP = ("Continue an interrupted series: keep the per-time files already
 _NO_SE_HELP = ("Time averages without standard errors (no per-snapshot derivation of the fields: faster, "
                "as MercuryCG's -timeaverage).")
 _SMOOTH_HELP = ("Smooth in time with a Gaussian of this standard deviation in s (MercuryCG's -timesmooth): one "
-                "VTK file per output time (or, with -o FILE.nc, one netCDF file with a time dimension), from the "
-                "weighted mean over the snapshots within 3 widths.")
-_SMOOTH_PROFILE_HELP = ("Smooth in time with a Gaussian of this standard deviation in s (MercuryCG's -timesmooth): "
-                        "one profile per output time, with a leading time column.")
+                "output per output time, from the weighted mean over the snapshots within 3 widths (fields: one "
+                "VTK file each, or one netCDF file with a time dimension; profile: one CSV with a time column).")
 _EVERY_HELP = ("With --time-smooth: output every DT s from the first selected time (default: at the selected "
                "snapshot times).")
 _FIXED_HELP = ("Fixed particles (e.g. a MercuryDPM rough base) as a boundary, as MercuryCG: out of the particle "
                "fields, their contacts count as wall contacts (uniform grids only).")
-_WIDTH_HELP = ("Kernel width in metres (Gaussian standard deviation; Lucy/linear/top-hat radius), "
-               "or in mean particle diameters: 1d, 2.5d.")
 
 
 def fields_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
     output: Path = typer.Option(..., "-o", "--output",
                                 help="Output folder (VTK files), or a .nc file: time-averaged fields as netCDF."),
-    kernel: str = typer.Option("gaussian", "--kernel", "-k", help=_KERNEL_HELP),
-    width: str | None = typer.Option(None, "--width", "-w", help=_WIDTH_HELP),
-    cutoff: float = typer.Option(3.0, "--cutoff", help="Gaussian cutoff in standard deviations."),
-    mode: str | None = typer.Option(None, "--mode", help="Kernel mode: point or cell."),
+    kernel: str = kernel_option(),
+    width: str | None = width_option(),
+    cutoff: float = cutoff_option(),
+    mode: str | None = mode_option(),
     grid: str | None = typer.Option(None, "--grid", help="Uniform grid NXxNYxNZ."),
     lower: str | None = typer.Option(None, "--lower", help="Grid lower corner x,y,z in m (default: domain)."),
     upper: str | None = typer.Option(None, "--upper", help="Grid upper corner x,y,z in m (default: domain)."),
     mesh: Path | None = typer.Option(None, "--mesh", help="Evaluate on the cells of this VTK mesh file."),
     of_mesh: bool = typer.Option(False, "--openfoam-mesh", help="Evaluate on the OpenFOAM case's mesh."),
-    times: str = typer.Option("latest", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
+    times: str = times_option("latest"),
     average: str | None = typer.Option(None, "--average", help="Grid axes to average over, e.g. x,z."),
-    sign: str = typer.Option("tension", "--sign", help="Stress sign: tension (Cauchy) or compression."),
-    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
+    sign: str = sign_option(),
+    contacts: str = contacts_option(),
     time_average: bool = typer.Option(False, "--time-average", help="Write one time-averaged file."),
     select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    quiet: bool = quiet_option(),
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     resume: bool = typer.Option(False, "--resume", help=_RESUME_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
     time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
+    reconcile: str | None = reconcile_option(),
 ) -> None:
     """Coarse-grain a DEM case into VTK fields: one file per time plus a .pvd, or one time average.
 
@@ -317,6 +353,7 @@ def fields_command(
     times are computed (each snapshot is still read, to know its time), stale temporary files of a
     killed run are removed and the .pvd lists the whole series.
     """
+    from .. import readers
     from ..fields import check_names, check_sign
 
     check_sign(sign)
@@ -333,6 +370,8 @@ def fields_command(
     avg_axes = parse_axes(average)
     if avg_axes and counts is None:
         raise ParameterError("--average applies to --grid only")
+    check_averaged_counts(counts, avg_axes)
+    check_target(output) if output.suffix.lower() == ".nc" else check_folder(output)
     lo, hi = parse_vector(lower, "--lower"), parse_vector(upper, "--upper")
     if mesh is not None and not mesh.is_file():
         from ..errors import InputError
@@ -340,7 +379,8 @@ def fields_command(
         raise InputError(mesh, "no such mesh file")
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)  # validate options early
 
-    first, series = _peek(readers.read_series(case, times), case)
+    ropts = reader_options(case, reconcile)
+    first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if counts is not None:
         target = uniform_grid(first, lo, hi, counts, avg_axes)
@@ -350,7 +390,7 @@ def fields_command(
         target = openfoam_mesh(case)
     kw: dict[str, Any] = {"fields": names, "contacts": contacts, "sign": sign, "standard_errors": not no_se,
                           "exclude_fixed": exclude_fixed}
-    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+    with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
         if time_smooth is not None:
             _smoothed_output(series, target, kern, output, quiet, kw, time_smooth, smooth_every,
                              _smoothing_times(case, times, smooth_every))
@@ -360,46 +400,62 @@ def fields_command(
 
 def _fields_output(series: Any, target: Any, kern: Any, output: Path, time_average: bool, quiet: bool,
                    kw: dict[str, Any], resume: bool = False) -> None:
-    from ..api import _effective_contacts, coarse_grain
-    from ..parallel import fixed_particles_label
-    from ..writers.vtk import write_pvd
+    from ..api import _effective_contacts, coarse_grain, coarse_grain_each
+    from ..series import Skipped, fixed_particles_label
+    from ..writers.vtk import remove_replaced, write_collection
 
     if output.suffix.lower() == ".nc":  # one netCDF file: the average over the selected times
         f = coarse_grain(series, target, kern, progress=not quiet, **kw)
         path = f.to_netcdf(output)
-        _echo(f"wrote {path} ({f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
+        _echo(f"wrote {path} ({_plural(f.n_snapshots, 'snapshot')})", quiet)
         return
-    output.mkdir(parents=True, exist_ok=True)
+    ensure_folder(output)
     if time_average:
         f = coarse_grain(series, target, kern, progress=not quiet, **kw)
         path = f.to_vtk(output / "fields_mean")
-        _echo(f"wrote {path} ({f.n_snapshots} snapshots averaged)", quiet)
+        _echo(f"wrote {path} ({_plural(f.n_snapshots, 'snapshot')} averaged)", quiet)
+        _echo_removed(remove_replaced(output, [path], "fields"), quiet)
         return
     paths: list[Path] = []
     tlist: list[float] = []
     if resume:
         for p in remove_stale_temporaries(output):
             _echo(f"removed stale temporary file {p}", quiet)
-    for snap in series:
-        if resume:
-            done = existing_output(output / f"fields_{_time_label(snap.time)}", target.n_cells, kern,
-                                   _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time,
-                                   fixed_particles_label(bool(kw.get("exclude_fixed"))))
-            if done is not None:
-                paths.append(done)
-                tlist.append(snap.time)
-                _echo(f"kept {done}", quiet)
-                continue
-        f = coarse_grain(snap, target, kern, **kw)
-        paths.append(f.to_vtk(output / f"fields_{_time_label(snap.time)}"))
-        tlist.append(snap.time)
+
+    def kept(snap: Snapshot) -> Path | None:
+        """--resume: the complete output of an earlier run for this snapshot's time."""
+        return existing_output(output / f"fields_{_time_label(snap.time)}", target.n_cells, kern,
+                               _effective_contacts(kern, kw["contacts"]), kw["sign"], snap.time,
+                               fixed_particles_label(bool(kw.get("exclude_fixed"))))
+
+    opts = {k: v for k, v in kw.items() if k != "standard_errors"}
+    for out in coarse_grain_each(series, target, kern, resume=kept if resume else None, **opts):
+        if isinstance(out, Skipped):
+            paths.append(out.done)
+            tlist.append(out.time)
+            _echo(f"kept {out.done}", quiet)
+            continue
+        paths.append(out.to_vtk(output / f"fields_{_time_label(out.times[0])}"))
+        tlist.append(out.times[0])
         _echo(f"wrote {paths[-1]}", quiet)
-    pvd = write_pvd(paths, tlist, output / "fields.pvd")
-    _echo(f"wrote {pvd} ({len(paths)} times)", quiet)
+    pvd, removed = write_collection(paths, tlist, output / "fields.pvd", "fields")
+    _echo(f"wrote {pvd} ({_plural(len(paths), 'time')})", quiet)
+    _echo_removed(removed, quiet)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _echo_removed(removed: list[Path], quiet: bool) -> None:
+    if removed:
+        _echo(f"removed {_plural(len(removed), 'output')} of an earlier run from {removed[0].parent} "
+              f"({', '.join(p.name for p in removed[:3])}{', ...' if len(removed) > 3 else ''})", quiet)
 
 
 def _check_smoothing(width: float | None, every: float | None, clashes: list[tuple[str, bool]]) -> None:
     """``--time-smooth`` / ``--smooth-every``: values, and the options they cannot be combined with."""
+    import numpy as np
     if width is None:
         if every is not None:
             raise ParameterError("--smooth-every needs --time-smooth WIDTH")
@@ -415,6 +471,7 @@ def _check_smoothing(width: float | None, every: float | None, clashes: list[tup
 
 def _smoothing_times(case: Path, times: str, every: float | None) -> list[float] | None:
     """The output times of ``--time-smooth``: the selected snapshot times unless ``--smooth-every``."""
+    from .. import readers
     return None if every is not None else readers.select_times(readers.list_times(case), times, case)
 
 
@@ -442,59 +499,64 @@ def _smooth_all(series: Any, target: Any, kern: Any, kw: dict[str, Any], width: 
 
 def _smoothed_output(series: Any, target: Any, kern: Any, output: Path, quiet: bool, kw: dict[str, Any],
                      width: float, every: float | None, out_times: list[float] | None) -> None:
-    from ..writers.vtk import write_pvd
+    from ..writers.vtk import write_collection
 
     if output.suffix.lower() == ".nc":  # one netCDF file with a time dimension
         from ..writers.netcdf import write_series
 
         outs = _smooth_all(series, target, kern, kw, width, every, out_times, quiet)
         path = write_series(outs, output)
-        _echo(f"wrote {path} ({len(outs)} smoothed times, Gaussian width {width:g} s)", quiet)
+        _echo(f"wrote {path} ({_plural(len(outs), 'smoothed time')}, Gaussian width {width:g} s)", quiet)
         return
-    output.mkdir(parents=True, exist_ok=True)
+    ensure_folder(output)
     paths: list[Path] = []
     tlist: list[float] = []
     for f in _smooth(series, target, kern, kw, width, every, out_times, quiet):
         t = f.times[0]
         paths.append(f.to_vtk(output / f"fields_{_time_label(t)}"))
         tlist.append(t)
-        _echo(f"wrote {paths[-1]} ({f.n_snapshots} snapshot{'s' if f.n_snapshots != 1 else ''})", quiet)
+        _echo(f"wrote {paths[-1]} ({_plural(f.n_snapshots, 'snapshot')})", quiet)
     if not paths:
         raise _no_smoothed_output(width)
-    pvd = write_pvd(paths, tlist, output / "fields.pvd")
-    _echo(f"wrote {pvd} ({len(paths)} smoothed times, Gaussian width {width:g} s)", quiet)
+    pvd, removed = write_collection(paths, tlist, output / "fields.pvd", "fields")
+    _echo(f"wrote {pvd} ({_plural(len(paths), 'smoothed time')}, Gaussian width {width:g} s)", quiet)
+    _echo_removed(removed, quiet)
 
 
 def profile_command(
     case: Path = typer.Argument(..., help="Case directory or DEM output file."),
-    output: Path = typer.Option(..., "-o", "--output", help="Output CSV file."),
+    output: Path = output_option(..., "Output CSV file."),
     axis: str = typer.Option("y", "--axis", help="Profile axis: x, y or z (the others are averaged)."),
-    bins: int = typer.Option(50, "--bins", "-n", help="Number of bins along the axis."),
+    bins: int = bins_option(50, "Number of bins along the axis."),
     range_: tuple[float, float] | None = typer.Option(None, "--range", help="LO HI along the axis, in m."),
-    kernel: str = typer.Option("gaussian", "--kernel", "-k", help=_KERNEL_HELP),
-    width: str | None = typer.Option(None, "--width", "-w", help=_WIDTH_HELP),
-    cutoff: float = typer.Option(3.0, "--cutoff", help="Gaussian cutoff in standard deviations."),
-    mode: str | None = typer.Option(None, "--mode", help="Kernel mode: point or cell."),
-    times: str = typer.Option("latest", "--times", "-t", help="all, latest, T, T1,T2,... or T1:T2."),
-    sign: str = typer.Option("tension", "--sign", help="Stress sign: tension (Cauchy) or compression."),
-    contacts: str = typer.Option("line", "--contacts", help="Contact attribution: line, contact_point, particles."),
+    kernel: str = kernel_option(),
+    width: str | None = width_option(),
+    cutoff: float = cutoff_option(),
+    mode: str | None = mode_option(),
+    times: str = times_option("latest"),
+    sign: str = sign_option(),
+    contacts: str = contacts_option(),
     select: str | None = typer.Option(None, "--fields", help="Comma-separated fields to write (default all)."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    quiet: bool = quiet_option(),
     scheduler: str | None = typer.Option(None, "--scheduler", help=_SCHED_HELP),
     no_se: bool = typer.Option(False, "--no-se", help=_NO_SE_HELP),
     exclude_fixed: bool = typer.Option(False, "--exclude-fixed", help=_FIXED_HELP),
-    time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_PROFILE_HELP),
+    time_smooth: float | None = typer.Option(None, "--time-smooth", help=_SMOOTH_HELP),
     smooth_every: float | None = typer.Option(None, "--smooth-every", help=_EVERY_HELP),
     plot: Path | None = typer.Option(None, "--plot", help="Also draw one column as a PNG: the profile (with its "
                                      "standard-error band), or with --time-smooth a time x position map."),
     plot_field: str = typer.Option("u_x", "--plot-field", help="The CSV column --plot draws, e.g. u_x, rho, p, "
                                    "sigma_yy."),
+    reconcile: str | None = reconcile_option(),
 ) -> None:
     """A 1-D profile along one axis (averaged over the other two) as CSV, one row per bin.
 
     With several times the profile is their time average, with ``_se`` standard-error columns. With
     ``--time-smooth`` it is one profile per output time in one CSV, a ``time`` column first.
     """
+    import numpy as np
+
+    from .. import readers
     from ..api import coarse_grain
     from ..fields import check_names, check_sign
 
@@ -509,8 +571,13 @@ def profile_command(
     if width is not None and not re.fullmatch(r"\s*[0-9.eE+-]*\s*[dD]\s*", width):
         parse_width(width)
     make_kernel(kernel, 1.0 if width is not None else None, cutoff, mode)
+    if plot is not None:
+        check_plot_column(plot_field, names)
+        check_target(plot)
+    check_target(output)
 
-    first, series = _peek(readers.read_series(case, times), case)
+    ropts = reader_options(case, reconcile)
+    first, series = _peek(readers.read_series(case, times, **ropts), case)
     kern = make_kernel(kernel, parse_width(width, first), cutoff, mode)
     if first.dim == 2 and first.empty_axis == ax:
         raise ParameterError(f"--axis {AXES[ax]} is the empty axis of this 2-D case")
@@ -526,7 +593,7 @@ def profile_command(
     if time_smooth is not None:
         from ..writers.csv import write_series
 
-        with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
+        with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
             outs = _smooth_all(series, target, kern, kw, time_smooth, smooth_every,
                                _smoothing_times(case, times, smooth_every), quiet)
         drawn = [_plot_column(f, plot_field) for f in outs] if plot is not None else []
@@ -540,8 +607,8 @@ def profile_command(
                                   units=drawn[0][2], title=f"Gaussian in time, width {time_smooth:g} s")
             _echo(f"wrote {png}", quiet)
         return
-    with _scheduled(scheduler, case, times, first, series) as (kw["scheduler"], series):
-        if not isinstance(series, Iterator):  # a SnapshotSeries (Dask): its length is known
+    with _scheduled(scheduler, case, times, first, series, ropts) as (kw["scheduler"], series):
+        if isinstance(series, readers.SnapshotSeries):  # its length is known (Dask: the workers read it)
             f = coarse_grain(first if len(series) == 1 else series, target, kern, progress=not quiet, **kw)
         else:
             next(series)  # the first snapshot again
@@ -566,8 +633,19 @@ def profile_command(
 _RATIO_FIELDS = frozenset({"u", "T", "d", "coordination", "fabric"})
 
 
+def check_plot_column(column: str, names: tuple[str, ...]) -> None:
+    """Refuse a ``--plot-field`` that is not a CSV column of the selected fields (before any work)."""
+    from ..fields.vocab import components
+
+    known = [base + (f"_{suffix}" if suffix else "") for base in names for suffix, _ in components(base)]
+    if column not in known:
+        raise ParameterError(f"--plot-field {column!r} is not a column of this profile (columns: {', '.join(known)})")
+
+
 def _plot_column(f: Any, column: str) -> tuple[Any, Any, str]:
     """Column ``column`` of the profile's CSV table: (values, standard errors or None, unit)."""
+    import numpy as np
+
     from ..writers.csv import columns
 
     table = {name: (v, unit) for name, v, unit in columns(f)}
@@ -583,5 +661,5 @@ def _plot_column(f: Any, column: str) -> tuple[Any, Any, str]:
 
 def register(app: typer.Typer) -> None:
     """Add ``fields`` and ``profile`` to the app."""
-    app.command("fields")(fields_command)
-    app.command("profile")(profile_command)
+    app.command("fields")(writes_outputs(fields_command))
+    app.command("profile")(writes_outputs(profile_command))

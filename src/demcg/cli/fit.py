@@ -9,12 +9,15 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import typer
 
 from ..errors import InputError, ParameterError
+from .options import json_option, writes_outputs
+
+if TYPE_CHECKING:
+    import numpy as np
 
 fit_app = typer.Typer(
     name="fit",
@@ -81,8 +84,14 @@ def _finite_json(d: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _check_plot_options(plot: Path | None, no_plot: bool) -> None:
+    if plot is not None and no_plot:
+        raise ParameterError("--plot PNG and --no-plot contradict each other: give one")
+
+
 # --------------------------------------------------------------------------------------- bagnold
 @fit_app.command("bagnold")
+@writes_outputs
 def bagnold_cmd(
     profile: Path = typer.Argument(..., help="Profile CSV (coarse-grained) along the depth direction."),
     h: float | None = typer.Option(None, "--h", help="Flowing height above the base [m] (default: from rho)."),
@@ -92,11 +101,13 @@ def bagnold_cmd(
     fit_h: bool = typer.Option(False, "--fit-h", help="Fit h as a free parameter too."),
     y_min: float | None = typer.Option(None, "--from", help="Fit only heights above the base >= this [m]."),
     y_max: float | None = typer.Option(None, "--to", help="Fit only heights above the base <= this [m]."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write <csv stem>_bagnold.png beside the CSV."),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default beside the CSV)."),
+    as_json: bool = json_option(),
+    plot: Path | None = typer.Option(None, "--plot", help="The plot's PNG (default: <csv stem>_bagnold.png beside "
+                                     "the CSV)."),
+    no_plot: bool = typer.Option(False, "--no-plot", help="Write no plot."),
 ) -> None:
     """Fit u(y) = A (h^1.5 - (h - y)^1.5) + U_min, y measured from the base (paper Fig. 3b)."""
+    _check_plot_options(plot, no_plot)
     from ..analysis.fits import fit_bagnold
 
     _, prof = _load(profile)
@@ -115,10 +126,10 @@ def bagnold_cmd(
             fit_h=fit_h, fit_range=rng, column=column,
         )
         res["raw"] = raw_fit.to_dict()
-    if plot:
+    if not no_plot:
         from ..plots import plot_bagnold
 
-        png = out or profile.with_name(f"{profile.stem}_bagnold.png")
+        png = plot or profile.with_name(f"{profile.stem}_bagnold.png")
         plot_bagnold(
             png, prof.coord, u, fit, u_se=prof.se(column),
             raw_y=None if raw_prof is None else raw_prof.coord,
@@ -135,6 +146,7 @@ def bagnold_cmd(
 
 # --------------------------------------------------------------------------------------- janssen
 def _pressure(prof: Any) -> np.ndarray:
+    import numpy as np
     p = prof.get("p")
     if p is not None:
         return np.asarray(p, float)
@@ -147,9 +159,11 @@ def _pressure(prof: Any) -> np.ndarray:
 
 
 @fit_app.command("janssen")
+@writes_outputs
 def janssen_cmd(
     profile: Path = typer.Argument(..., help="Profile CSV along the vertical (y up) with p (and rho)."),
-    width: float | None = typer.Option(None, "--width", help="Silo width W [m] (reports mu_w K = W / 2 lambda)."),
+    width: float | None = typer.Option(None, "--silo-width", help="Silo width W [m] (reports mu_w K = W / 2 "
+                                       "lambda)."),
     g: float = typer.Option(9.81, "--g", help="Gravity [m/s^2]."),
     rho_b_g: str = typer.Option(
         "auto", "--rho-g", help="rho_b g: auto | measured | hydrostatic | free | a number [Pa/m]."
@@ -160,11 +174,13 @@ def janssen_cmd(
     y_min: float | None = typer.Option(None, "--y-min", help="Ignore bins below this height [m]."),
     part_tol: float = typer.Option(0.05, "--part-tol", help="Relative gap that defines depth_part."),
     units: str | None = typer.Option(None, "--units", help="Pressure units on the plot (default: the CSV's units line, else Pa)."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write <csv stem>_janssen.png beside the CSV."),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default beside the CSV)."),
+    as_json: bool = json_option(),
+    plot: Path | None = typer.Option(None, "--plot", help="The plot's PNG (default: <csv stem>_janssen.png beside "
+                                     "the CSV)."),
+    no_plot: bool = typer.Option(False, "--no-plot", help="Write no plot."),
 ) -> None:
     """Fit the hydrostatic law (upper part) and Janssen's law (whole depth) to p(y) (paper Fig. 4b)."""
+    _check_plot_options(plot, no_plot)
     from ..analysis.fits import fit_janssen
 
     full, prof = _load(profile)
@@ -189,14 +205,14 @@ def janssen_cmd(
         "depth_part_janssen": d["depth_part_janssen"], "depth_part_janssen_se": d["depth_part_janssen_se"], "r2": d["r2"], "rms": d["rms"], "n": d["n"],
         "y_range": d["y_range"], "hydrostatic": hyd,
     }
-    if plot:
+    if not no_plot:
         from ..plots import plot_pressure
 
         scatter = []
         if full.time_column is not None and len(full.times()) > 1:
             scatter = [(pt.coord, _pressure(pt)) for _, pt in full.per_time()]
         units = units or prof.units().get("p") or "Pa"
-        png = out or profile.with_name(f"{profile.stem}_janssen.png")
+        png = plot or profile.with_name(f"{profile.stem}_janssen.png")
         plot_pressure(png, prof.coord, p, fit, p_se=prof.se("p"), scatter=scatter, units=units)
         res["plot"] = str(png)
     res = _finite_json(res)
@@ -216,6 +232,7 @@ def _mui_points(prof: Any, d: float | None, rho_p: float | None, column: str) ->
     From a profile: ``gamma_dot = d u / d axis`` (finite differences), ``I = |gamma_dot| d / sqrt(p / rho_p)``,
     ``mu = |sigma_{flow,axis}| / p`` (``tau / p`` if that shear component is absent); bins with p <= 0 drop.
     """
+    import numpy as np
     if "I" in prof and "mu" in prof:
         out = {"I": prof.column("I"), "mu": prof.column("mu"), "coord": prof.coord}
         if "phi" in prof:
@@ -250,6 +267,7 @@ def _mui_points(prof: Any, d: float | None, rho_p: float | None, column: str) ->
 
 
 @fit_app.command("mui")
+@writes_outputs
 def mui_cmd(
     table: Path = typer.Argument(..., help="CSV with columns I, mu (pairs) or a chute profile CSV."),
     d: float | None = typer.Option(None, "--d", help="Particle diameter [m] (profile input)."),
@@ -259,11 +277,15 @@ def mui_cmd(
     margin: float | None = typer.Option(
         None, "--margin", help="Drop points closer than this to the bed bottom or surface [m]."
     ),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write <csv stem>_mui.png beside the CSV."),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default beside the CSV)."),
+    as_json: bool = json_option(),
+    plot: Path | None = typer.Option(None, "--plot", help="The plot's PNG (default: <csv stem>_mui.png beside "
+                                     "the CSV)."),
+    no_plot: bool = typer.Option(False, "--no-plot", help="Write no plot."),
 ) -> None:
     """Fit mu(I) = mu_s + (mu_2 - mu_s) / (I0/I + 1) (and phi(I) if phi is given)."""
+    _check_plot_options(plot, no_plot)
+    import numpy as np
+
     from ..analysis.fits import fit_mui, fit_phi_i
     from ..analysis.profiles import bed_limits
 
@@ -286,12 +308,12 @@ def mui_cmd(
     if "phi" in pts:
         phi_fit = fit_phi_i(pts["I"], pts["phi"], **{k: v for k, v in excl.items() if k != "phi"})
         res["phi"] = phi_fit.to_dict()
-    if plot:
+    if not no_plot:
         from ..analysis.fits import point_mask
         from ..plots import plot_mui
 
         keep = point_mask(pts["I"].size, **excl)
-        png = out or table.with_name(f"{table.stem}_mui.png")
+        png = plot or table.with_name(f"{table.stem}_mui.png")
         plot_mui(png, pts["I"][keep], pts["mu"][keep], fit,
                  phi=None if phi_fit is None else pts["phi"][keep], phi_fit=phi_fit)
         res["plot"] = str(png)

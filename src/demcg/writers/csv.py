@@ -32,6 +32,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._version import __version__
 from ..errors import InputError
 from .atomic import atomic_open
 
@@ -48,13 +49,13 @@ def _coord_columns(fields: Fields) -> list[tuple[str, NDArray[Any], str]]:
     dims = tuple(fields.mesh.dims)
     if len(dims) == 1 and dims[0] in _XYZ:
         ax = _XYZ.index(dims[0])
-        return [(dims[0], centers[:, ax], "m")]
-    return [(c, centers[:, k], "m") for k, c in enumerate(_XYZ)]
+        return [(dims[0], centers[:, ax], fields.length_unit)]
+    return [(c, centers[:, k], fields.length_unit) for k, c in enumerate(_XYZ)]
 
 
 def columns(fields: Fields) -> list[tuple[str, NDArray[Any], str]]:
     """The table written by :func:`write_fields`: ``[(column, values (C,), unit), ...]``."""
-    from ..fields import UNITS, components
+    from ..fields.vocab import components
 
     cols = _coord_columns(fields)
     names = list(fields.variables) + [f"{n}_se" for n in fields.variables if n in fields.se]
@@ -64,7 +65,7 @@ def columns(fields: Fields) -> list[tuple[str, NDArray[Any], str]]:
         for suffix, idx in components(base):
             col = base + (f"_{suffix}" if suffix else "") + ("_se" if name != base else "")
             v = a if idx == () else a[(slice(None), *np.atleast_1d(idx))]
-            cols.append((col, np.asarray(v, dtype=np.float64), UNITS[base]))
+            cols.append((col, np.asarray(v, dtype=np.float64), fields.unit(base)))
     return cols
 
 
@@ -87,7 +88,7 @@ def write_table(path: str | Path, cols: list[tuple[str, NDArray[Any], str]], met
                 precision: int = 15) -> Path:
     """Write named columns with ``# key: value`` metadata lines, atomically; returns the path."""
     path = Path(path)
-    lines = [f"# {k}: {_meta_value(v)}" for k, v in meta.items()]
+    lines = [f"# written_by: demcg {__version__}"] + [f"# {k}: {_meta_value(v)}" for k, v in meta.items()]
     lines.append("# units: " + ", ".join(f"{c}={u}" for c, _, u in cols))
     lines.insert(0, f"# header_lines: {len(lines) + 1}")
     n = len(cols[0][1]) if cols else 0
