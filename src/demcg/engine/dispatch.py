@@ -210,14 +210,17 @@ def unstructured_rule(kernel: Any) -> str:
     return "bin" if is_heaviside(kernel) else "smooth"
 
 
-def deposit_unstructured(locator: CellLocator, volume: FloatArray, centres: FloatArray, snapshot: Snapshot,
-                         kernel: Any, contacts: str) -> Sums:
-    """The sums of ``snapshot`` on an unstructured mesh (its cell locator, volumes and centres)."""
+def deposit_unstructured(locator: Callable[[], CellLocator], volume: FloatArray, centres: FloatArray,
+                         snapshot: Snapshot, kernel: Any, contacts: str) -> Sums:
+    """The sums of ``snapshot`` on an unstructured mesh (its cell locator, volumes and centres).
+
+    ``locator`` returns the mesh's cell locator; it is called only by cell binning (the smooth kernels need
+    the centres alone, so they never build the locator nor compile its loops)."""
     rule = unstructured_rule(kernel)
     loop = LOOPS["unstructured", "snapshot", rule]
     if rule == "bin":
         # Heaviside(contacts="contact_point") turns the default "line" into "contact_point"
         if contacts == "line" and getattr(kernel, "contacts", None) == "contact_point":
             contacts = "contact_point"
-        return loop(locator, volume, snapshot, contacts)  # type: ignore[no-any-return]
+        return loop(locator(), volume, snapshot, contacts)  # type: ignore[no-any-return]
     return loop(centres, snapshot, kernel, contacts)  # type: ignore[no-any-return]

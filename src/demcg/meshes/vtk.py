@@ -268,7 +268,7 @@ class Mesh(MeshBase):
         ``Heaviside(contacts="contact_point")`` turns the default ``"line"`` into ``"contact_point"``); any
         other kernel (with ``weight``, ``line_weight`` and ``support``) is evaluated at the centres.
         """
-        return deposit_unstructured(self.locator, self._volume, self._centres, snapshot, kernel, contacts)
+        return deposit_unstructured(lambda: self.locator, self._volume, self._centres, snapshot, kernel, contacts)
 
 
 def _cell_dimension(t: int) -> int:
