@@ -91,10 +91,14 @@ def _contact_counts(ci: NDArray[np.int64], cj: NDArray[np.int64], nrm: FloatArra
     """Per-particle contact number and fabric sum n (x) n (the sums over i and over j added last; each
     summed in contact order, as ``np.bincount`` adds its weights)."""
     z = (np.bincount(ci, minlength=n).astype(np.float64) + np.bincount(cj, minlength=n).astype(np.float64))
-    nn = (nrm[:, :, None] * nrm[:, None, :]).reshape(-1, 9)
+    nt = np.ascontiguousarray(nrm.T, dtype=np.float64)  # (3, M): contiguous weights for bincount
     fab = np.empty((n, 9))
-    for q in range(9):
-        fab[:, q] = np.bincount(ci, weights=nn[:, q], minlength=n) + np.bincount(cj, weights=nn[:, q], minlength=n)
+    for a in range(3):
+        for c in range(a, 3):  # n (x) n is symmetric, bit for bit (n_a n_c == n_c n_a)
+            w = nt[a] * nt[c]
+            fab[:, 3 * a + c] = np.bincount(ci, weights=w, minlength=n) + np.bincount(cj, weights=w, minlength=n)
+            if c != a:
+                fab[:, 3 * c + a] = fab[:, 3 * a + c]
     return z, fab
 
 
