@@ -45,8 +45,11 @@ def _run_on_pty(args: list[str], env: dict[str, str]) -> tuple[int, str]:
 
 def test_cli_status_line_on_a_terminal_only_when_compiling(tmp_path: Path) -> None:
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
-    cmd = [sys.executable, "-m", "demcg", "info", str(demo_case())]
-    rc, err = _run_on_pty(cmd, env)  # empty cache: the OpenFOAM list parser is compiled
+    # a 1-D profile of the demo case: its deposit loops are compiled on an empty cache (reading the demo
+    # compiles nothing since readers/openfoam/walks.py interprets small files)
+    cmd = [sys.executable, "-m", "demcg", "profile", str(demo_case()), "-o", str(tmp_path / "p.csv"), "--axis", "y",
+           "-n", "10", "-w", "1d", "-q", "--overwrite"]
+    rc, err = _run_on_pty(cmd, env)  # empty cache: compiled
     assert rc == 0
     assert STATUS_TEXT in err
     rc, err = _run_on_pty(cmd, env)  # warm cache: loaded, not compiled
@@ -56,8 +59,9 @@ def test_cli_status_line_on_a_terminal_only_when_compiling(tmp_path: Path) -> No
 
 def test_cli_no_status_line_in_a_pipe(tmp_path: Path) -> None:
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
-    res = subprocess.run([sys.executable, "-m", "demcg", "info", str(demo_case())], env=env, capture_output=True,
-                         text=True, timeout=300)
+    cmd = [sys.executable, "-m", "demcg", "profile", str(demo_case()), "-o", str(tmp_path / "p.csv"), "--axis", "y",
+           "-n", "10", "-w", "1d", "--overwrite"]  # compiles on this empty cache (see above), without -q
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0
     assert STATUS_TEXT not in res.stderr and STATUS_TEXT not in res.stdout
 
