@@ -1,6 +1,5 @@
-"""No function of the readers, the snapshot model and the fits is longer than 100 lines (house rule: split a
-long function into named steps that each do one thing). Hot numba loops are exempt; the modules checked are
-those split so far (readers but OpenFOAM's, snapshot, analysis.fits/profiles/binning): add more as they are."""
+"""No function of demcg is longer than 100 lines (house rule: split a long function into named steps that each
+do one thing). Hot numba loops are exempt; every module and package is checked."""
 
 from __future__ import annotations
 
@@ -11,9 +10,8 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "src" / "demcg"
 LIMIT = 100
-CHECKED = ["readers/__init__.py", "readers/contract.py", "readers/text.py", "readers/script.py", "readers/lammps",
-           "readers/mercury.py", "readers/vtkfile.py", "snapshot.py", "analysis/fits.py", "analysis/profiles.py",
-           "analysis/binning.py"]
+#: every module and package of demcg (a new one is checked without being listed)
+CHECKED = sorted(p.name for p in PKG.iterdir() if (p.suffix == ".py" or (p / "__init__.py").exists()))
 
 
 def _is_numba(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:

@@ -13,6 +13,7 @@ import sys
 import typer
 
 from .. import interrupt
+from ..engine.jit import compile_status
 from ..errors import DemcgError
 
 app = typer.Typer(
@@ -71,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     # a warning is one line on stderr ("warning: ..."), as errors are
     warnings.showwarning = lambda message, *a, **k: typer.echo(f"warning: {message}", err=True)
     try:
-        with interrupt.handling_sigint():
+        with interrupt.handling_sigint(), compile_status():  # one status line while numba compiles
             rc = app(args=args, standalone_mode=False)
             # typer returns 130 for a KeyboardInterrupt; pending() also catches a Ctrl-C that a finaliser
             # (numba/llvmlite) swallowed. Outputs already written are complete (atomic writes).
@@ -106,6 +107,23 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     # with standalone_mode=False click returns the exit code of an Exit
     return rc if isinstance(rc, int) else 0
+
+
+def script() -> None:
+    """The ``demcg`` command (and ``python -m demcg``): :func:`main`, then exit with its code.
+
+    After a Ctrl-C the process ends at once (``os._exit``) instead of waiting at interpreter exit for the
+    engine's worker threads to finish the deposit they are in: every output already written is complete
+    (atomic writes) and nothing else is pending, so there is nothing left to wait for.
+    """
+    rc = main()
+    if rc == 130:
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    sys.exit(rc)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -3,18 +3,18 @@
 A kernel is described to the compiled code by a small float64 parameter vector ``p`` (built by
 ``Kernel._params()``):
 
-=====  =====================================================================
-index  meaning
-=====  =====================================================================
-0      kind: 0 Heaviside cell binning, 1 Gauss, 2 Lucy, 3 Linear, 4 top-hat sphere
-1      mode: 0 point (radial kernel, spherical cutoff), 1 cell (separable, box cutoff)
-2      c, the support (cutoff radius) [m]
-3      w, the Gaussian standard deviation [m] (= c for the polynomial kernels)
-4      1.0 for MercuryCG's Gauss line-integral formula, else 0.0
-5      number of Gauss-Legendre nodes for cell-mode line integrals (0 = adaptive)
-6..9   point-mode normalisation A_D for D = 0, 1, 2, 3 resolved dimensions [1/m^D]
-10     cell-mode per-axis 1-D normalisation A_1 [1/m]
-=====  =====================================================================
+=====  ==============  =====================================================================
+index  name            meaning
+=====  ==============  =====================================================================
+0      ``P_KIND``      kind: 0 Heaviside cell binning, 1 Gauss, 2 Lucy, 3 Linear, 4 top-hat sphere
+1      ``P_MODE``      mode: 0 point (radial kernel, spherical cutoff), 1 cell (separable, box cutoff)
+2      ``P_CUTOFF``    c, the support (cutoff radius) [m]
+3      ``P_WIDTH``     w, the Gaussian standard deviation [m] (= c for the polynomial kernels)
+4      ``P_MERCURY``   1.0 for MercuryCG's Gauss line-integral formula, else 0.0
+5      ``P_NODES``     number of Gauss-Legendre nodes for cell-mode line integrals (0 = adaptive)
+6..9   ``P_NORM + D``  point-mode normalisation A_D for D = 0, 1, 2, 3 resolved dimensions [1/m^D]
+10     ``P_NORM_AXIS`` cell-mode per-axis 1-D normalisation A_1 [1/m]
+=====  ==============  =====================================================================
 
 Vectors handed to these functions are always 3-vectors; components along averaged axes are zero
 (so distances are measured in the resolved directions only) and ``D`` is the number of resolved axes.
@@ -22,6 +22,7 @@ Vectors handed to these functions are always 3-vectors; components along average
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -35,6 +36,15 @@ KIND_TOPHAT = 4
 MODE_POINT = 0
 MODE_CELL = 1
 N_PARAMS = 11
+# indices into the parameter vector (see the module doc)
+P_KIND = 0
+P_MODE = 1
+P_CUTOFF = 2
+P_WIDTH = 3
+P_MERCURY = 4
+P_NODES = 5
+P_NORM = 6
+P_NORM_AXIS = 10
 
 SQRT2 = math.sqrt(2.0)
 SQRT_PI_2 = math.sqrt(math.pi / 2.0)
@@ -89,7 +99,7 @@ def point_weight(p: np.ndarray, r2: float, D: int) -> float:
     return p[6 + D] * profile(int(p[0]), math.sqrt(r2), c, p[3])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cdf1(kind: int, u: float, c: float, w: float) -> float:
     """Normalised 1-D cumulative kernel over [-c, c] (an odd function, -1/2 .. 1/2)."""
     if u >= c:
@@ -212,6 +222,18 @@ def mercury_gauss_line(p: np.ndarray, dx: float, dy: float, dz: float, ex: float
 @njit(cache=True)
 def line_weight_point(p: np.ndarray, dx: float, dy: float, dz: float, ex: float, ey: float, ez: float,
                       D: int) -> float:
+    """Point-mode line integral int_0^1 G(d - s e) ds [1/m^D]: :func:`mercury_gauss_line` for
+    ``Gaussian(mercury_compatible=True)``, else :func:`line_weight_exact`."""
+    if D == 0:
+        return 1.0
+    if p[4] != 0.0 and int(p[0]) == KIND_GAUSS:
+        return mercury_gauss_line(p, dx, dy, dz, ex, ey, ez, D)
+    return line_weight_exact(p, dx, dy, dz, ex, ey, ez, D)
+
+
+@njit(cache=True)
+def line_weight_exact(p: np.ndarray, dx: float, dy: float, dz: float, ex: float, ey: float, ez: float,
+                      D: int) -> float:
     """Point-mode line integral int_0^1 G(d - s e) ds, exact for the truncated kernel [1/m^D].
 
     ``d = x - a`` is the evaluation point relative to the segment start ``a``; ``e = b - a``.
@@ -219,8 +241,6 @@ def line_weight_point(p: np.ndarray, dx: float, dy: float, dz: float, ex: float,
     """
     if D == 0:
         return 1.0
-    if p[4] != 0.0 and int(p[0]) == KIND_GAUSS:
-        return mercury_gauss_line(p, dx, dy, dz, ex, ey, ez, D)
     c = p[2]
     L2 = ex * ex + ey * ey + ez * ez
     d2 = dx * dx + dy * dy + dz * dz
@@ -340,12 +360,15 @@ ERF_INV_DX = 64.0
 ERF_XMAX = 6.0  # rows beyond are not needed: erf(6) = 1 - 2e-17
 
 
-@njit(cache=True)
+@functools.lru_cache(maxsize=16)
 def erf_table(xmax: float) -> np.ndarray:
-    """Taylor coefficients of erf about x_m = m / 64, m = 0 .. ceil(min(xmax, 6) * 64) + 1 (rows)."""
+    """Taylor coefficients of erf about x_m = m / 64, m = 0 .. ceil(min(xmax, 6) * 64) + 1 (rows), read-only.
+
+    Plain Python (a few hundred rows, once per cutoff): libm's erf and exp, as the compiled code would call.
+    """
     n = int(math.ceil(min(xmax, ERF_XMAX) * ERF_INV_DX)) + 2
     tab = np.zeros((n, 8))
-    h = np.zeros(ERF_DEG + 1)
+    h = [0.0] * (ERF_DEG + 1)
     for m in range(n):
         x0 = m / ERF_INV_DX
         # d^k/dx^k erf(x) = 2/sqrt(pi) (-1)^(k-1) H_{k-1}(x) exp(-x^2), Hermite H by recurrence
@@ -361,6 +384,7 @@ def erf_table(xmax: float) -> np.ndarray:
             fact *= k
             tab[m, k] = sgn * g * h[k - 1] / fact
             sgn = -sgn
+    tab.setflags(write=False)
     return tab
 
 
