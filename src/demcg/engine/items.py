@@ -123,6 +123,26 @@ def effective_contact_mode(kernel: object, contacts: str) -> str:
     return contacts
 
 
+def _particle_channels(snap: Snapshot) -> FloatArray:
+    """The (N, N_PARTICLE_CHANNELS) per-particle values: mass, volume, 1, diameter, momentum, m u (x) u,
+    contact number and fabric (from the pair contacts)."""
+    p, c = snap.particles, snap.contacts
+    n = p.n
+    z, fab = _contact_counts(np.ascontiguousarray(c.i, dtype=np.int64), np.ascontiguousarray(c.j, dtype=np.int64),
+                             np.ascontiguousarray(c.normal, dtype=np.float64), n)
+    mv = p.mass[:, None] * p.velocity
+    pv = np.empty((n, N_PARTICLE_CHANNELS))
+    pv[:, 0] = p.mass
+    pv[:, 1] = p.volume
+    pv[:, 2] = 1.0
+    pv[:, 3] = p.diameter
+    pv[:, 4:7] = mv
+    pv[:, 7:16] = (mv[:, :, None] * p.velocity[:, None, :]).reshape(n, 9)
+    pv[:, 16] = z
+    pv[:, 17:26] = fab
+    return pv
+
+
 def prepare_items(snap: Snapshot, contacts: str = "line", exclude_fixed: bool = False) -> Items:
     """Build the deposit items of a snapshot (see :mod:`demcg.engine.sums` for the definitions).
 
@@ -149,22 +169,9 @@ def prepare_items(snap: Snapshot, contacts: str = "line", exclude_fixed: bool = 
     w = snap.walls
     pos = wrap_positions(p.position, snap)
 
-    # per-particle contact number and fabric from the pair contacts
     n = p.n
-    z, fab = _contact_counts(np.ascontiguousarray(c.i, dtype=np.int64), np.ascontiguousarray(c.j, dtype=np.int64),
-                             np.ascontiguousarray(c.normal, dtype=np.float64), n)
-
     keep = ~p.fixed if exclude_fixed else np.ones(n, bool)
-    mv = p.mass[:, None] * p.velocity
-    pv = np.empty((n, N_PARTICLE_CHANNELS))
-    pv[:, 0] = p.mass
-    pv[:, 1] = p.volume
-    pv[:, 2] = 1.0
-    pv[:, 3] = p.diameter
-    pv[:, 4:7] = mv
-    pv[:, 7:16] = (mv[:, :, None] * p.velocity[:, None, :]).reshape(n, 9)
-    pv[:, 16] = z
-    pv[:, 17:26] = fab
+    pv = _particle_channels(snap)
     points: list[tuple[FloatArray, FloatArray, int]] = [
         (np.ascontiguousarray(pos[keep]), np.ascontiguousarray(pv[keep]), 0)]
     if snap.atom_stress is not None:  # the program's per-particle virial, at the particle centres
