@@ -2,8 +2,8 @@
 # Install the system programs the tests run, for CI (.ci/run) and for a developer's machine:
 #
 # * Debian's openfoam (v1912 on Debian 12) and openfoam-examples: the end-to-end tests run the solver
-#   (tests/test_e2e_openfoam.py, marker `openfoam`) and OpenFOAM's own tutorials (the hopper tutorial on 4
-#   ranks with mpirun: tests/test_e2e_openfoam_hopper.py; openmpi-bin comes with openfoam, via mpi-default-bin);
+#   (tests/validation/test_e2e_openfoam.py, marker `openfoam`) and OpenFOAM's own tutorials (the hopper tutorial on 4
+#   ranks with mpirun: tests/validation/test_e2e_openfoam_hopper.py; openmpi-bin comes with openfoam, via mpi-default-bin);
 # * Debian's lammps, lammps-examples, liggghts and liggghts-doc: LAMMPS's and LIGGGHTS's own examples;
 # * node's mathjax-full@3 (from the npm registry, into .ci-node/) for the docs' formula check.
 #

@@ -30,7 +30,7 @@ def test_report_covers_every_program_and_agrees(capsys: pytest.CaptureFixture[st
     assert runs == {"mercury", "lammps", "liggghts"}, runs
     assert all(math.isfinite(r[2]) and math.isfinite(r[3]) for r in rows)
     # LAMMPS's binned profiles: the particle sums to their printed precision; the contact sums within the
-    # re-evaluation of the dumped forces at output time (tests/test_match_lammps.py gives the details)
+    # re-evaluation of the dumped forces at output time (tests/validation/test_match_lammps.py gives the details)
     lammps = {(r[0], r[1]): r for r in rows if r[0].startswith("lammps")}
     particle = [r for (run, name), r in lammps.items() if not name.startswith(("v_c", "v_t", "c_sc"))]
     contact = [r for (run, name), r in lammps.items() if name.startswith(("v_c", "v_t", "c_sc"))]

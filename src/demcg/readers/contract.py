@@ -4,7 +4,7 @@ Written down as a :class:`typing.Protocol` (the pattern of xarray's ``BackendEnt
 functions): :func:`demcg.readers.detect_format` asks each reader's ``guess_can_open`` in turn, and
 :func:`demcg.read` / :func:`demcg.read_series` call the chosen reader's ``list_times``, ``read`` and
 ``read_series``. mypy checks every reader module against it (``readers/__init__.py``), and
-``tests/test_reader_contract.py`` checks it at run time.
+``tests/unit/test_reader_contract.py`` checks it at run time.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ Differences between MercuryCG and demcg's defaults, and what reproduces MercuryC
   dips there (0.85 / 0.91 instead of ~1.05 in the first / last x column of the chute's XYZ Gauss file).
   :func:`mercurycg_sums` with ``images=False`` (its default) reproduces this artefact cell by cell;
   demcg's own default (``images=True``; plain ``UniformGrid.deposit``) wraps the kernel and the branch
-  segments across periodic faces and is translation invariant (tests/test_match_mercury.py). Z and O
+  segments across periodic faces and is translation invariant (tests/validation/test_match_mercury.py). Z and O
   profiles are not affected.
 * **Visited grid points.** MercuryCG evaluates a contact only at the grid points whose centre lies within
   the cutoff of the bounding box of its two end points, per axis. Its 3-D Gauss stress weight (erf along

@@ -24,8 +24,8 @@ from demcg.meshes.openfoam import read_with_openfoam_reader
 from demcg.snapshot import minimum_image
 from shared_data import shared_root
 
-FIX = Path(__file__).parent / "fixtures" / "meshes"
-SHARED = shared_root() or Path(__file__).resolve().parents[2] / "shared"
+FIX = Path(__file__).parents[1] / "fixtures" / "meshes"
+SHARED = shared_root() or Path(__file__).resolve().parents[3] / "shared"
 
 
 # ------------------------------------------------------------------------------------------- helpers

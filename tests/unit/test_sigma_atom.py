@@ -76,7 +76,7 @@ def test_spatial_blocks_keep_each_particles_stress() -> None:
     part.validate()
 
 
-FIX = Path(__file__).parent / "fixtures"
+FIX = Path(__file__).parents[1] / "fixtures"
 
 
 def _whole_box(s: demcg.Snapshot, fields: str) -> demcg.Fields:

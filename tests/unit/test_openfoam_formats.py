@@ -13,7 +13,7 @@ equal those of the serial ASCII original to 1e-9 of their maximum (fields vs ASC
 more than the 15-digit rounding: blockMesh's ASCII mesh is rounded, so the two solver runs start 1e-17 m apart
 and their trajectories drift to ~1e-12 by 0.06 s (measured; see the table printed by running this file).
 
-    python tests/test_openfoam_formats.py        # prints the table
+    python tests/unit/test_openfoam_formats.py        # prints the table
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ from demcg.cli import main as cli_main
 from demcg.errors import DemcgError, InputError
 from demcg.readers.openfoam.lists import read_list
 
-FIX = Path(__file__).resolve().parent / "fixtures"
+FIX = Path(__file__).resolve().parents[1] / "fixtures"
 SILO_CLOUD = "2/lagrangian/kinematicCloud"
 COH_CLOUD = "0.08/lagrangian/kinematicCloud"
 LMP_P = "post/particles_210000.dump.gz"

@@ -20,7 +20,7 @@ import demcg
 from demcg.readers.lammps.balance import missing_walls
 from demcg.readers.script import parse_script
 
-FIX = Path(__file__).parent / "fixtures"
+FIX = Path(__file__).parents[1] / "fixtures"
 JKR = FIX / "lammps_jkr"
 POUR = FIX / "lammps_pour"
 

@@ -329,7 +329,7 @@ def test_time_average_warns_when_not_stationary() -> None:
 
 
 # ------------------------------------------------------------------------------------ real solver runs
-XCHUTE = Path(__file__).parent / "fixtures" / "liggghts_xchute"
+XCHUTE = Path(__file__).parents[1] / "fixtures" / "liggghts_xchute"
 
 
 def test_real_x_depth_chute_profile_axis_and_drift(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

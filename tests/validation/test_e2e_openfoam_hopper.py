@@ -23,7 +23,7 @@ import pytest
 
 from demcg.readers.openfoam import FoamCase, check_forces, read_raw, read_time
 
-sys.path.insert(0, str(Path(__file__).parent / "e2e"))
+sys.path.insert(0, str(Path(__file__).parents[1] / "e2e"))
 import hopper_case as hc  # noqa: E402
 
 pytestmark = [

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-PKG = Path(__file__).resolve().parents[1] / "src" / "demcg"
+PKG = Path(__file__).resolve().parents[2] / "src" / "demcg"
 LIMIT = 100
 #: every module and package of demcg (a new one is checked without being listed)
 CHECKED = sorted(p.name for p in PKG.iterdir() if (p.suffix == ".py" or (p / "__init__.py").exists()))

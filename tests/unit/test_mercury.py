@@ -20,7 +20,7 @@ from demcg.readers import mercury as M
 from demcg.snapshot import Snapshot, minimum_image
 from shared_data import shared_root
 
-FIX = Path(__file__).parent / "fixtures" / "mercury"
+FIX = Path(__file__).parents[1] / "fixtures" / "mercury"
 DATA = FIX / "chute.data.gz"
 
 

@@ -24,7 +24,7 @@ import pytest
 
 import demcg
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 DOCTEST_FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 # modules that must not be imported by the doctest collection (running them has side effects)

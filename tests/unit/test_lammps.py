@@ -20,7 +20,7 @@ from demcg.readers import lammps as L
 from demcg.snapshot import Snapshot, minimum_image
 from shared_data import shared_root
 
-FIX = Path(__file__).parent / "fixtures"
+FIX = Path(__file__).parents[1] / "fixtures"
 LMP = FIX / "lammps"
 LIG = FIX / "liggghts"
 COMPS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))

@@ -27,7 +27,7 @@ from demcg.readers.contract import Reader
 from demcg.readers.openfoam import demo_case
 from demcg.snapshot import Snapshot
 
-FIX = Path(__file__).parent / "fixtures"
+FIX = Path(__file__).parents[1] / "fixtures"
 DEMO = demo_case()
 
 

@@ -15,7 +15,7 @@ import pytest
 from demcg.readers.openfoam import walks
 from demcg.readers.openfoam.lists import open_list, parse_field_field_body
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEMO = ROOT / "src" / "demcg" / "data" / "demo_chute" / "5" / "lagrangian" / "kinematicCloud"
 BINARY = ROOT / "tests" / "fixtures" / "openfoam" / "formats" / "binary" / "0.06" / "lagrangian" / "kinematicCloud"
 FILES = [(DEMO / "collisionRecordsPairData", 3), (DEMO / "collisionRecordsPairOrigIdOfOther", 1),

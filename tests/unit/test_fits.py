@@ -234,7 +234,7 @@ def test_mui_errors_are_one_line():
 
 
 # ------------------------------------------------------------------------------- real chute data
-FIXTURE = Path(__file__).parent / "fixtures" / "fits" / "chute_particles_y_ux.csv"
+FIXTURE = Path(__file__).parents[1] / "fixtures" / "fits" / "chute_particles_y_ux.csv"
 
 
 def binned_chute():

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import pyvista as pv
+from test_fields import BoxMesh
 
 import demcg
 from demcg.cli import main
@@ -17,7 +18,6 @@ from demcg.engine.sums import Sums
 from demcg.errors import ParameterError
 from demcg.series.averaging import TimeSmoother
 from demcg.writers.csv import read_csv
-from test_fields import BoxMesh
 
 DEMO = Path(demcg.__file__).parent / "data" / "demo_chute"
 V = 0.1 * 0.1 * 0.1 / 2  # volume of one of the two boxes [m^3]

@@ -191,7 +191,7 @@ def test_read_profile_metadata_extra_columns_and_times(tmp_path):
 
 
 # ------------------------------------------------------------------ real profiles (demcg's own CSV output)
-FIX = Path(__file__).parent / "fixtures" / "fits"
+FIX = Path(__file__).parents[1] / "fixtures" / "fits"
 
 
 def test_real_chute_profile_bagnold_cg_agrees_with_particles(tmp_path, capsys):

@@ -32,7 +32,7 @@ from demcg.readers import lammps as L
 from demcg.snapshot import Snapshot
 from shared_data import shared_root
 
-FIX = Path(__file__).parent / "fixtures"
+FIX = Path(__file__).parents[1] / "fixtures"
 DZ = 0.005
 
 

@@ -31,7 +31,7 @@ import pytest
 
 import demcg
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "formats" / "lammps.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "formats" / "lammps.md"
 LAMMPS_EX = Path("/usr/share/lammps/examples")
 LIGGGHTS_EX = Path("/usr/share/doc/liggghts/examples/LIGGGHTS/Tutorials_public")
 COMPONENTS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # LAMMPS's xx yy zz xy xz yz

@@ -57,7 +57,7 @@ pytestmark = [
 
 
 def _load_generator() -> ModuleType:
-    path = Path(__file__).parent / "e2e" / "make_tiny_case.py"
+    path = Path(__file__).parents[1] / "e2e" / "make_tiny_case.py"
     spec = importlib.util.spec_from_file_location("make_tiny_case", path)
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)

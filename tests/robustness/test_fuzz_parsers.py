@@ -33,12 +33,12 @@ from demcg.readers import lammps
 from demcg.readers.openfoam.lists import read_field_field, read_list
 from demcg.snapshot import Snapshot
 
-FIX = Path(__file__).resolve().parent / "fixtures"
+FIX = Path(__file__).resolve().parents[1] / "fixtures"
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 # ------------------------------------------------------------------------------------ OpenFOAM writer
 HEADER = """/*--------------------------------*- C++ -*----------------------------------*\\
-  synthetic list written by tests/test_fuzz_parsers.py
+  synthetic list written by tests/robustness/test_fuzz_parsers.py
 \\*---------------------------------------------------------------------------*/
 FoamFile
 {{

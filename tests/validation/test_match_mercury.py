@@ -25,7 +25,7 @@ from demcg.readers import mercury as M
 from demcg.snapshot import Contacts, Particles, Snapshot
 from shared_data import shared_root
 
-FIX = Path(__file__).parent / "fixtures"
+FIX = Path(__file__).parents[1] / "fixtures"
 FIRST_STATS = (
     FIX / "mercury" / "chute.Z.Gauss_w0.5.first.stat",
     FIX / "match" / "chute.Z.Lucy_c1.5.first.stat",

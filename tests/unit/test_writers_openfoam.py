@@ -24,7 +24,7 @@ from demcg.kernels import Gaussian, Heaviside
 from demcg.meshes.openfoam import OpenFOAMMesh
 from demcg.writers.openfoam import foam_name, time_directory, write_foam_field, write_openfoam
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEMO = Path(demcg.__file__).parent / "data" / "demo_chute"
 SILO = ROOT / "tests" / "fixtures" / "openfoam" / "silo"
 HAVE_OPENFOAM = shutil.which("postProcess") is not None and shutil.which("foamListTimes") is not None

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import pyvista as pv
+from test_fields import BoxMesh
 
 import demcg
 from demcg.api import coarse_grain
@@ -18,7 +19,6 @@ from demcg.errors import OutputError
 from demcg.writers import csv as csv_writer
 from demcg.writers.csv import read_csv
 from demcg.writers.vtk import write_pvd
-from test_fields import BoxMesh
 
 
 class UnstructuredBoxMesh(BoxMesh):

@@ -17,7 +17,7 @@ from demcg.readers.openfoam import demo_case
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="needs a pseudo-terminal")
 
-JIT = Path(__file__).resolve().parents[1] / "src" / "demcg" / "engine" / "jit.py"
+JIT = Path(__file__).resolve().parents[2] / "src" / "demcg" / "engine" / "jit.py"
 
 
 def _run_on_pty(args: list[str], env: dict[str, str]) -> tuple[int, str]:

@@ -87,7 +87,7 @@ def test_kernel_sum_matches_engine_2d_silo() -> None:
     """Real 2-D silo fixture (empty z): in-plane kernel / thickness, zero gradient along the empty axis."""
     from demcg.meshes.openfoam import OpenFOAMMesh
 
-    case = Path(__file__).parent / "fixtures" / "openfoam" / "silo"
+    case = Path(__file__).parents[1] / "fixtures" / "openfoam" / "silo"
     snap = demcg.read(case, "latest")
     assert snap.dim == 2
     for mesh in (OpenFOAMMesh(case), UniformGrid.from_snapshot(snap, shape=(20, 40, 1))):
@@ -294,7 +294,7 @@ def test_cli_rheology_then_fit_mui(tmp_path: Path) -> None:
     assert main(["rheology", str(DEMO), "-o", str(csv), "--mu", "yz", "-q"]) == 2
 
 
-SHARED_CHUTE = (shared_root() or Path(__file__).resolve().parents[2] / "shared") / "data" / "openfoam" / "chute"
+SHARED_CHUTE = (shared_root() or Path(__file__).resolve().parents[3] / "shared") / "data" / "openfoam" / "chute"
 
 
 @pytest.mark.shared

@@ -8,6 +8,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from test_fields import BoxMesh
 
 import demcg
 from demcg.api import coarse_grain
@@ -15,7 +16,6 @@ from demcg.engine.sums import Sums
 from demcg.errors import ParameterError
 from demcg.fields import derive
 from demcg.series.averaging import TimeAverager
-from test_fields import BoxMesh
 
 V = 0.1 * 0.1 * 0.1 / 2  # volume of one of the two boxes [m^3]
 

@@ -19,7 +19,7 @@ from demcg.errors import InputError
 from demcg.readers import lammps as L
 from demcg.readers import vtkfile as V
 
-POST = Path(__file__).parent / "fixtures" / "liggghts" / "post"
+POST = Path(__file__).parents[1] / "fixtures" / "liggghts" / "post"
 
 
 def unpack(tmp_path: Path) -> Path:
