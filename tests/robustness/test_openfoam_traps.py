@@ -81,9 +81,10 @@ def _pair_line(lines: list[str], count: int = 2) -> int:
 @pytest.fixture(params=["interpreted", "compiled"])
 def walk_mode(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
     """The structure walks run as Python (small bodies) or compiled by numba (large ones): both, here."""
-    from demcg.readers.openfoam import nesting
+    from demcg.readers.openfoam import nesting, walks
 
     monkeypatch.setattr(nesting, "COMPILE_ABOVE_BYTES", 10**12 if request.param == "interpreted" else -1)
+    monkeypatch.setattr(walks, "INTERPRET_BUDGET", 10**15)  # interpreted whatever this process read before
     return str(request.param)
 
 

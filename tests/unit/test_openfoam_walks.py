@@ -27,6 +27,7 @@ FILES = [(DEMO / "collisionRecordsPairData", 3), (DEMO / "collisionRecordsPairOr
                          if isinstance(v, Path) else str(v))
 def test_interpreted_and_compiled_walks_agree(path: Path, width: int, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(walks, "COMPILE_ABOVE", 10**12)
+    monkeypatch.setattr(walks, "INTERPRET_BUDGET", 10**15)
     counts_py, vals_py = parse_field_field_body(open_list(path), width)
     monkeypatch.setattr(walks, "COMPILE_ABOVE", -1)
     counts_nb, vals_nb = parse_field_field_body(open_list(path), width)
@@ -38,11 +39,13 @@ def test_interpreted_and_compiled_walks_agree(path: Path, width: int, monkeypatc
 
 def test_malformed_entry_is_found_by_both(monkeypatch: pytest.MonkeyPatch) -> None:
     tok = np.array([2.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 3.0, 1.0])  # entry 1 claims 3 vectors, has 1 number
+    monkeypatch.setattr(walks, "INTERPRET_BUDGET", 10**15)
     for limit in (10**12, -1):
         monkeypatch.setattr(walks, "COMPILE_ABOVE", limit)
         counts, vals, err = walks.run(walks.field_field, tok.size, tok, 2, 3)
         assert err == 2 and vals.shape == (0, 3)
     buf = np.frombuffer(b"3(" + bytes(8 * 3) + b") 12(", np.uint8)  # sub-list 1: 12 items announced, none there
+    monkeypatch.setattr(walks, "INTERPRET_BUDGET", 10**15)
     for limit in (10**12, -1):
         monkeypatch.setattr(walks, "COMPILE_ABOVE", limit)
         counts, starts, end, err = walks.run(walks.binary_nested, 2, buf, 0, 2, 8)
@@ -58,3 +61,13 @@ def test_a_small_case_is_read_without_numba() -> None:
             "print('numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_the_interpreted_budget_is_per_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Past INTERPRET_BUDGET items in one process every walk is compiled, even a small one."""
+    monkeypatch.setattr(walks, "_spent", [0])
+    monkeypatch.setattr(walks, "INTERPRET_BUDGET", 100)
+    assert walks.interpreted(60, 1000) and walks._spent == [60]
+    assert not walks.interpreted(60, 1000) and walks._spent == [60]  # 120 > 100: compiled, not counted
+    assert walks.interpreted(40, 1000) and not walks.interpreted(1, 1000)
+    assert not walks.interpreted(2000, 1000)  # too large on its own

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InputError
+from . import walks
 
 __all__ = ["check_flat", "check_field_field", "FLAT_SHAPES"]
 
@@ -202,7 +203,7 @@ _compiled: dict[str, Callable[..., Any]] = {}
 
 def _run(walk: Callable[..., Any], b: NDArray[np.uint8], *args: Any) -> Any:
     """``walk(b, *args)``: interpreted for up to :data:`COMPILE_ABOVE_BYTES` bytes, else compiled (numba)."""
-    if len(b) <= COMPILE_ABOVE_BYTES:
+    if walks.interpreted(len(b), COMPILE_ABOVE_BYTES):  # small, and the process's interpreted budget not spent
         return walk(b.tobytes(), *args)  # bytes: indexing them is what the interpreter does fastest
     fn = _compiled.get(walk.__name__)
     if fn is None:

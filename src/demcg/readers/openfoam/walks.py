@@ -16,17 +16,33 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["COMPILE_ABOVE", "run", "field_field", "binary_nested"]
+__all__ = ["COMPILE_ABOVE", "INTERPRET_BUDGET", "interpreted", "run", "field_field", "binary_nested"]
 
 #: work items (tokens or sub-lists) above which a walk is compiled rather than interpreted
 COMPILE_ABOVE = 100_000
 
+#: interpreted work (tokens, sub-lists or bytes, summed over every walk) one process may spend: past it every
+#: walk is compiled, so a process that reads many files (a series, the demo: ~50 list files) pays numba's
+#: import once and walks at compiled speed, while one small read (``demcg info``) never imports numba
+INTERPRET_BUDGET = 1_000_000
+
 _compiled: dict[str, Callable[..., Any]] = {}
+_spent = [0]  # interpreted work so far in this process
+
+
+def interpreted(work: int, limit: int) -> bool:
+    """Whether a walk over ``work`` items runs interpreted: ``work`` <= ``limit`` and the process's interpreted
+    total stays within :data:`INTERPRET_BUDGET` (counted here when it does)."""
+    if work > limit or _spent[0] + work > INTERPRET_BUDGET:
+        return False
+    _spent[0] += work
+    return True
 
 
 def run(walk: Callable[..., Any], work: int, *args: Any) -> Any:
-    """Call ``walk(*args)``: interpreted when ``work`` <= :data:`COMPILE_ABOVE`, else numba-compiled."""
-    if work <= COMPILE_ABOVE:
+    """Call ``walk(*args)``: interpreted when :func:`interpreted` says so (``work`` <= :data:`COMPILE_ABOVE`),
+    else numba-compiled."""
+    if interpreted(work, COMPILE_ABOVE):
         return walk(*args)
     fn = _compiled.get(walk.__name__)
     if fn is None:
