@@ -2,9 +2,10 @@
 
 The job (shared/data/mercury/chute; MercuryCG's recorded cost in README.txt there): XYZ 80 x 40 x 64 cells over
 [0,20] x [0,10] x [-2,14], Gauss w = 0.5 cut at 3w, time average, snapshots of 2296 particles (296 fixed).
-demcg runs the 6 stored snapshots cycled to ``--snapshots``, one numba thread (``NUMBA_NUM_THREADS=1``,
-comparable to MercuryCG's one thread), after a warm-up (numba cache warm, no JIT), in a fresh process
-per configuration. Per snapshot, CPU (``time.process_time``) and wall:
+demcg runs the 6 stored snapshots cycled to ``--snapshots``, one numba thread by default
+(``NUMBA_NUM_THREADS=1``, comparable to MercuryCG's one thread; ``--threads 1 2`` also with two, for the wall
+time on 2 cores), after a warm-up (numba cache warm, no JIT), in a fresh process per configuration. Per
+snapshot, CPU (``time.process_time``) and wall:
 
 * ``read``: ``demcg.read_series`` of the .data/.fstat blocks;
 * ``identical, sums``: ``validation.mercurycg_sums`` (``Gaussian(0.5, mercury_compatible=True)``,
@@ -13,7 +14,13 @@ per configuration. Per snapshot, CPU (``time.process_time``) and wall:
 * ``identical, pipeline``: the same reading every snapshot from the files, then MercuryCG's columns;
 * ``exact, deposit``: ``grid.deposit(s, Gaussian(0.5), exclude_fixed=True)``;
 * ``exact, pipeline``: ``coarse_grain(read_series(...), grid, Gaussian(0.5), standard_errors=False,
-  exclude_fixed=True)`` (the like-for-like exact run of bench_mercurycg.py).
+  exclude_fixed=True)`` (the like-for-like exact run of bench_mercurycg.py);
+* ``exact, ... MercuryCG's sums / fields``: the same computing only what MercuryCG writes
+  (:data:`MERCURY_FIELDS`, whose sums are ``validation.mercurycg.MERCURY_SUMS``: 13 particle channels, no
+  ``contact_number`` or ``fabric``), the deposit into one running accumulator.
+
+The identical path runs ``validation.mercurycg_mean_sums`` (one running accumulator of MercuryCG's sums) where
+the version has it, else (main before it) ``mean_sums`` of per-snapshot ``mercurycg_sums`` of every sum.
 
 With ``--before SRC`` (a ``src`` folder of another version, e.g. ``git archive main src | tar -x -C /tmp/x``)
 each round runs that version and this one in turn (``PYTHONPATH``), ``--rounds`` times: before/after
@@ -22,6 +29,7 @@ interleaved in one run. The load average is printed with the numbers.
 Usage::
 
     python benchmarks/bench_mercury_identical.py --before /tmp/x/src --rounds 3 --snapshots 12
+    python benchmarks/bench_mercury_identical.py --before /tmp/x/src --threads 1 2   # 1 core and 2 cores
 """
 
 from __future__ import annotations
@@ -39,7 +47,15 @@ from bench_mercurycg import DEFAULT_DATA, LOWER, SHAPE, UPPER, WIDTH, Clock, loa
 
 KEYS = (("read", "read (.data + .fstat)"), ("merc_sums", "identical, sums (in memory)"),
         ("merc_pipeline", "identical, pipeline (read + sums + columns)"),
-        ("exact_deposit", "exact, deposit (in memory)"), ("exact_pipeline", "exact, pipeline (no SEs)"))
+        ("exact_deposit", "exact, deposit (in memory)"), ("exact_pipeline", "exact, pipeline (no SEs)"),
+        ("exact_deposit_m", "exact, deposit of MercuryCG's sums"),
+        ("exact_pipeline_m", "exact, pipeline of MercuryCG's fields (no SEs)"))
+#: demcg's fields that hold what MercuryCG's StandardFields columns hold (VolumeFraction, Density, Momentum,
+#: MomentumFlux, ContactStress with the boundary, InteractionForce, ParticleSize): their sums are exactly
+#: ``validation.mercurycg.MERCURY_SUMS`` (13 particle channels of 20, pair contacts, walls)
+MERCURY_FIELDS = ("phi", "rho", "momentum", "u", "sigma_k", "sigma_c", "sigma_w", "wall_force", "n", "d_mean")
+MERCURY_SUMS = ("volume", "mass", "momentum", "momentum_flux", "number", "diameter", "contact_stress",
+                "wall_stress", "wall_force")
 
 
 def child(data: Path, n_snap: int) -> dict[str, Any]:
@@ -68,11 +84,17 @@ def child(data: Path, n_snap: int) -> dict[str, Any]:
         s.times = [s.times[k % len(s.times)] for k in range(n_snap)]
         return s
 
+    if hasattr(C, "mercurycg_mean_sums"):  # one running accumulator of MercuryCG's sums
+        def identical(snaps: Any) -> Any:
+            return C.mercurycg_mean_sums(snaps, grid, km)
+    else:  # main before it: per-snapshot Sums of every sum, then their mean
+        def identical(snaps: Any) -> Any:
+            return mean_sums(C.mercurycg_sums(s, grid, km) for s in snaps)
     with Clock() as c:
-        mean_sums(C.mercurycg_sums(s, grid, km) for s in cycle)
+        identical(cycle)
     out["merc_sums"] = (c.cpu / n_snap, c.wall / n_snap)
     with Clock() as c:
-        C.mercurycg_columns(mean_sums(C.mercurycg_sums(s, grid, km) for s in series()))
+        C.mercurycg_columns(identical(series()))
     out["merc_pipeline"] = (c.cpu / n_snap, c.wall / n_snap)
     with Clock() as c:
         for s in cycle:
@@ -81,11 +103,19 @@ def child(data: Path, n_snap: int) -> dict[str, Any]:
     with Clock() as c:
         demcg.coarse_grain(series(), grid, ke, standard_errors=False, exclude_fixed=True)
     out["exact_pipeline"] = (c.cpu / n_snap, c.wall / n_snap)
+    acc = grid.accumulator(MERCURY_SUMS)
+    with Clock() as c:
+        for s in cycle:
+            grid.deposit(s, ke, exclude_fixed=True, out=acc)
+    out["exact_deposit_m"] = (c.cpu / n_snap, c.wall / n_snap)
+    with Clock() as c:
+        demcg.coarse_grain(series(), grid, ke, standard_errors=False, exclude_fixed=True, fields=list(MERCURY_FIELDS))
+    out["exact_pipeline_m"] = (c.cpu / n_snap, c.wall / n_snap)
     return out
 
 
-def run_child(data: Path, n_snap: int, src: Path | None) -> dict[str, Any]:
-    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+def run_child(data: Path, n_snap: int, src: Path | None, threads: int) -> dict[str, Any]:
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
     if src is not None:
         env["PYTHONPATH"] = str(src)
     cmd = [sys.executable, __file__, "--child", "--data", str(data), "--snapshots", str(n_snap)]
@@ -106,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--snapshots", type=int, default=12, help="snapshots to time (the 6 files, cycled)")
     ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds")
     ap.add_argument("--before", type=Path, default=None, help="src folder of the version to compare with")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1], help="numba threads of each configuration")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     data = args.data.resolve()
@@ -119,18 +150,20 @@ def main(argv: list[str] | None = None) -> int:
     merc = merc_s / merc_n
     print(f"MercuryCG (recorded, README.txt): XYZ 80x40x64 Gauss w=0.5, -timeaverage, {merc_n} snapshots: "
           f"{merc_s:g} s user = {merc:.3f} s/snapshot; 10x = {merc / 10:.4f} s/snapshot")
-    print(f"demcg: {args.snapshots} snapshots (the stored 6, cycled), 1 numba thread, per snapshot [s] cpu / wall")
+    print(f"demcg: {args.snapshots} snapshots (the stored 6, cycled), numba threads {args.threads}, "
+          "per snapshot [s] cpu / wall")
     versions: list[tuple[str, Path | None]] = [("after", None)]
     if args.before is not None:
         versions.insert(0, ("before", args.before.resolve()))
     for rnd in range(args.rounds):
-        for name, src in versions:
-            r = run_child(data, args.snapshots, src)
-            cells = "  ".join(f"{k} {r[k][0]:.4f}/{r[k][1]:.4f}" for k, _ in KEYS)
-            print(f"round {rnd + 1} {name:<6} {r['start']} {r['load']}: {cells}", flush=True)
-            ratio = merc / r["merc_pipeline"][0]
-            print(f"    MercuryCG / identical pipeline (cpu) {ratio:5.2f}x;  MercuryCG / exact pipeline (cpu) "
-                  f"{merc / r['exact_pipeline'][0]:5.2f}x", flush=True)
+        for threads in args.threads:
+            for name, src in versions:
+                r = run_child(data, args.snapshots, src, threads)
+                cells = "  ".join(f"{k} {r[k][0]:.4f}/{r[k][1]:.4f}" for k, _ in KEYS if k in r)
+                print(f"round {rnd + 1} {name:<6} {threads} thr {r['start']} {r['load']}: {cells}", flush=True)
+                ratios = "  ".join(f"{k} {merc / r[k][0]:5.2f}x / {merc / r[k][1]:5.2f}x" for k in
+                                   ("merc_pipeline", "exact_pipeline", "exact_pipeline_m") if k in r)
+                print(f"    MercuryCG / demcg (cpu / wall): {ratios}", flush=True)
     return 0
 
 

@@ -5,7 +5,10 @@
   MercuryCG's visiting rule, for segments that take it and for ones sent to the scalar loop;
 * the erf polynomial it uses is within 1e-14 of libm's erf on its range;
 * the compiled periodic-face emulation of ``validation.mercurycg_sums(images=False)`` (Gauss) equals the
-  NumPy loop it replaced (kept for the other kernels) on the committed real chute snapshot.
+  NumPy loop it replaced (kept for the other kernels) on the committed real chute snapshot;
+* ``validation.mercurycg_mean_sums`` (one running accumulator of MercuryCG's sums, ``MERCURY_SUMS``) gives
+  MercuryCG's columns of the mean of per-snapshot ``mercurycg_sums`` of every sum to 1e-14 (Gauss and Lucy:
+  the compiled and the NumPy periodic-face loops both add into the accumulator).
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from demcg import validation as C
 from demcg.engine import dispatch
 from demcg.engine.dispatch import VISIT_KERNEL, VISIT_MERCURYCG
 from demcg.engine.uniform import mercury_segments as ms
-from demcg.kernels import Gaussian
+from demcg.errors import ParameterError
+from demcg.kernels import Gaussian, Kernel, Lucy
 from demcg.meshes.uniform import UniformGrid
 from demcg.readers import mercury as M
 from demcg.snapshot import Contacts, Snapshot
@@ -90,3 +94,31 @@ def test_compiled_periodic_emulation_equals_numpy() -> None:
     C.mercurycg._periodic_stress_numpy(snap, grid, kernel, np.flatnonzero(per), ref)
     assert np.abs(ref - without).max() > 1e-2 * np.abs(ref).max()  # the periodic contacts matter
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("kernel", [Gaussian(0.5, cutoff=3.0, mercury_compatible=True), Lucy(1.5)],
+                         ids=["gauss", "lucy"])
+def test_running_mean_of_mercurycg_sums_equals_mean_of_snapshots(kernel: Kernel) -> None:
+    # the committed real chute snapshot and a copy with other velocities and forces (a second, different
+    # snapshot: every sum and the periodic contacts' stress change)
+    path = FIX / "mercury" / "chute.data.gz"
+    (snap,) = M.read_series(path, M.list_times(path))
+    p, c = snap.particles, snap.contacts
+    other = dataclasses.replace(
+        snap, time=snap.time + 1.0,
+        particles=dataclasses.replace(p, velocity=p.velocity[::-1].copy() * 1.5),
+        contacts=dataclasses.replace(c, force=c.force * np.array([0.5, 2.0, 1.25])))
+    grid = C.mercurycg_grid("XYZ", [0, 0, -2], [20, 10, 14], (40, 20, 32))
+    ref = C.mean_sums(C.mercurycg_sums(s, grid, kernel, sums=None) for s in (snap, other))  # every sum
+    got = C.mercurycg_mean_sums([snap, other], grid, kernel)  # one running accumulator of MercuryCG's sums
+    assert got.present == C.MERCURY_SUMS
+    assert not got.present & {"fabric", "contact_number"}
+    cref, cgot = C.mercurycg_columns(ref), C.mercurycg_columns(got)
+    for name in cref:
+        scale = np.abs(cref[name]).max()
+        assert scale > 0, name
+        np.testing.assert_allclose(cgot[name], cref[name], rtol=0, atol=1e-14 * scale, err_msg=name)
+    one = C.mercurycg_columns(C.mercurycg_sums(snap, grid, kernel))
+    assert np.abs(one["ContactStress"] - cgot["ContactStress"]).max() > 1e-3 * np.abs(one["ContactStress"]).max()
+    with pytest.raises(ParameterError, match="other sums"):
+        C.mercurycg_sums(snap, grid, kernel, sums={"mass"}, out=grid.accumulator(C.MERCURY_SUMS))

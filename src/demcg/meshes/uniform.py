@@ -279,6 +279,14 @@ class UniformGrid(MeshBase):
                  sums: Iterable[str] | None = None) -> Sums:
         """:meth:`deposit` with a visiting rule of :mod:`demcg.engine.dispatch` (``VISIT_MERCURYCG``: only
         MercuryCG's cells for each contact, used by :func:`demcg.validation.mercurycg.mercurycg_sums`)."""
+        return self._accumulate(snapshot, kernel, contacts, exclude_fixed, out, visit, sums).sums()
+
+    def _accumulate(self, snapshot: Snapshot, kernel: Any, contacts: str = "line", exclude_fixed: bool = False,
+                    out: GridAccumulator | None = None, visit: str = dispatch.VISIT_KERNEL,
+                    sums: Iterable[str] | None = None) -> GridAccumulator:
+        """:meth:`_deposit` returning the accumulator itself (``out``, or a new one) instead of its :class:`Sums`:
+        for running sums over a series, which do not need the per-snapshot :class:`Sums` (its symmetric tensors
+        are mirrored into (C, 3, 3) copies: ~15 MB a tensor per snapshot on a 2e5-cell grid)."""
         avg = self._check(snapshot, kernel)
         mode = effective_contact_mode(kernel, contacts)
         layout = out.layout if out is not None and sums is None else channel_layout(sums)
@@ -312,7 +320,7 @@ class UniformGrid(MeshBase):
 
         dispatch.deposit_uniform(g, items, p, np.asarray(snapshot.periodic, dtype=np.bool_),
                                  np.ascontiguousarray(snapshot.period, dtype=np.float64), group_out, visit)
-        return total.sums()
+        return total
 
     def __repr__(self) -> str:
         avg = "".join(AXES[k] for k in range(3) if self.averaged[k])

@@ -72,8 +72,9 @@ class TimeAverage(Consumer):
         self.drift.add(snap)
         if self._running is not None:
             assert isinstance(job.mesh, UniformGrid)
-            job.mesh.deposit(snap, job.kernel, contacts=job.contacts, out=self._running,
-                             exclude_fixed=job.exclude_fixed, sums=job.sums)
+            # into the running sum without making this snapshot's Sums (mirrored tensor copies) that nothing reads
+            job.mesh._accumulate(snap, job.kernel, contacts=job.contacts, out=self._running,
+                                 exclude_fixed=job.exclude_fixed, sums=job.sums)
             self._times.append(snap.time)
         else:
             self.average.add(job.deposit(snap), snap.time, dim=snap.dim)

@@ -35,12 +35,14 @@ from .lammps import (
 )
 from .mercurycg import (
     MERCURY_FIELDS,
+    MERCURY_SUMS,
     MercuryStat,
     compare_mercurycg,
     mercurycg_blocks,
     mercurycg_columns,
     mercurycg_grid,
     mercurycg_kernel,
+    mercurycg_mean_sums,
     mercurycg_setup,
     mercurycg_sums,
     read_stat,
@@ -52,4 +54,5 @@ __all__ = [
     "LammpsProfile", "read_ave_chunk", "read_ave_time", "lammps_slab_grid", "lammps_chunk_columns",
     "lammps_atom_average_columns", "stress_cartesian_columns", "normal_only", "unit_masses",
     "bin_per_atom", "LAMMPS_SYM", "mercurycg_blocks", "compare_mercurycg",
+    "MERCURY_SUMS", "mercurycg_mean_sums",
 ]

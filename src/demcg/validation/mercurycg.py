@@ -63,7 +63,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,7 +75,7 @@ from ..engine.dispatch import mercurycg_visit
 from ..engine.sums import Sums
 from ..errors import InputError, ParameterError
 from ..kernels import Gaussian, Heaviside, Kernel, Linear, Lucy
-from ..meshes.uniform import UniformGrid
+from ..meshes.uniform import GridAccumulator, UniformGrid
 from ..snapshot import Contacts, Snapshot
 from .deviation import Deviation, deviation, mean_sums
 
@@ -83,7 +83,8 @@ FloatArray = NDArray[np.float64]
 
 __all__ = [
     "MercuryStat", "read_stat", "mercurycg_kernel", "mercurycg_grid", "mercurycg_setup", "mercurycg_sums",
-    "mercurycg_columns", "mercurycg_blocks", "compare_mercurycg", "MERCURY_FIELDS",
+    "mercurycg_columns", "mercurycg_blocks", "compare_mercurycg", "MERCURY_FIELDS", "MERCURY_SUMS",
+    "mercurycg_mean_sums", "mean_sums",
 ]
 
 AXES = "xyz"
@@ -91,6 +92,10 @@ AXES = "xyz"
 MERCURY_FIELDS: tuple[str, ...] = (
     "VolumeFraction", "Density", "Momentum", "MomentumFlux", "ContactStress", "InteractionForce",
 )
+#: the sums MercuryCG's StandardFields columns are made of (:func:`mercurycg_columns`): what
+#: :func:`mercurycg_sums` deposits by default (13 particle channels of 20, no ``contact_number``, ``fabric``)
+MERCURY_SUMS: frozenset[str] = frozenset({"volume", "mass", "momentum", "momentum_flux", "number", "diameter",
+                                          "contact_stress", "wall_stress", "wall_force"})
 _SYM6 = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # MercuryCG's MomentumFlux order
 
 
@@ -339,7 +344,8 @@ def _mercury_periodic_psi(kernel: Kernel, xp: FloatArray, xq: FloatArray, n: Flo
     return out
 
 
-def mercurycg_sums(snapshot: Snapshot, grid: UniformGrid, kernel: Kernel, images: bool = False) -> Sums:
+def mercurycg_sums(snapshot: Snapshot, grid: UniformGrid, kernel: Kernel, images: bool = False,
+                   sums: Iterable[str] | None = MERCURY_SUMS, out: GridAccumulator | None = None) -> Sums:
     """The sums of one snapshot as MercuryCG computes them (fixed particles as a boundary).
 
     Parameters
@@ -354,25 +360,69 @@ def mercurycg_sums(snapshot: Snapshot, grid: UniformGrid, kernel: Kernel, images
         it); only the grid points within the cutoff of the centres' bounding box are visited. This is
         wrong within about a cutoff of a periodic face in X/Y/XYZ grids. ``True`` is demcg's own, correct
         treatment of periodic faces. Z and O profiles are the same either way.
+    sums:
+        the sums to deposit: default :data:`MERCURY_SUMS`, those MercuryCG's columns are made of
+        (:func:`mercurycg_columns`; the others are zeros, absent from :attr:`Sums.present`); ``None``: all.
+    out:
+        a running sum (``grid.accumulator(sums)``) this snapshot's sums are added to (the returned
+        :class:`Sums` views its total); see :func:`mercurycg_mean_sums`.
     """
+    acc = out if out is not None else grid.accumulator(sums)
+    return _mercurycg_accumulate(snapshot, grid, kernel, images, sums, acc).sums()
+
+
+def _mercurycg_accumulate(snapshot: Snapshot, grid: UniformGrid, kernel: Kernel, images: bool,
+                          sums: Iterable[str] | None, acc: GridAccumulator) -> GridAccumulator:
+    """:func:`mercurycg_sums` of one snapshot added to ``acc`` (no :class:`Sums` made)."""
+    if sums is not None and acc.layout.sums != frozenset(sums):
+        raise ParameterError("mercurycg_sums: the accumulator holds other sums than those asked for")
+    visit = mercurycg_visit(kernel)
     resolved_periodic = any(snapshot.periodic[k] and not grid.averaged[k] for k in range(3))
     if images or not resolved_periodic:
-        return grid._deposit(snapshot, kernel, exclude_fixed=True, visit=mercurycg_visit(kernel))
+        return grid._accumulate(snapshot, kernel, exclude_fixed=True, visit=visit, sums=sums, out=acc)
     flat = dataclasses.replace(snapshot, periodic=(False, False, False))
     c, fx = snapshot.contacts, snapshot.particles.fixed
     per = _periodic_pairs(snapshot) & ~fx[c.i] & ~fx[c.j]
     keep = ~per
     flat_c = Contacts(c.i[keep], c.j[keep], c.force[keep], c.branch[keep], c.point[keep])
     flat = dataclasses.replace(flat, contacts=flat_c)
-    sums = grid._deposit(flat, kernel, exclude_fixed=True, visit=mercurycg_visit(kernel))
-    if not per.any():
-        return sums
+    grid._accumulate(flat, kernel, exclude_fixed=True, visit=visit, sums=sums, out=acc)
+    if not per.any() or "contact_stress" not in acc.layout.channels:
+        return acc
     m = np.flatnonzero(per)
+    cs = _contact_stress_view(acc)
     if isinstance(kernel, Gaussian):
-        _periodic_stress_compiled(snapshot, grid, kernel, m, sums.contact_stress)
+        _periodic_stress_compiled(snapshot, grid, kernel, m, cs)
     else:
-        _periodic_stress_numpy(snapshot, grid, kernel, m, sums.contact_stress)
-    return sums
+        _periodic_stress_numpy(snapshot, grid, kernel, m, cs)
+    return acc
+
+
+def _contact_stress_view(acc: GridAccumulator) -> FloatArray:
+    """The (C, 3, 3) contact stresses of ``acc``, a view of its pair-contact group (allocated if not yet
+    written)."""
+    ch0, width = acc.layout.channels["contact_stress"]
+    g0, g1 = acc.layout.group(ch0)
+    if (g0, g1) != (ch0, ch0 + width):  # the group is contact_stress alone: a contiguous view
+        raise AssertionError("contact_stress does not fill its channel group")
+    if g0 not in acc.groups:
+        acc.groups[g0] = np.zeros((*acc.shape3, g1 - g0))
+    return acc.groups[g0].reshape(-1, 3, 3)
+
+
+def mercurycg_mean_sums(snapshots: Iterable[Snapshot], grid: UniformGrid, kernel: Kernel, images: bool = False,
+                        sums: Iterable[str] | None = MERCURY_SUMS) -> Sums:
+    """MercuryCG's ``-timeaverage``: the mean of :func:`mercurycg_sums` over ``snapshots``, deposited into one
+    running accumulator (no per-snapshot arrays: the same sums as :func:`mean_sums` of the per-snapshot sums,
+    to round-off)."""
+    acc = grid.accumulator(sums)
+    n = 0
+    for s in snapshots:
+        _mercurycg_accumulate(s, grid, kernel, images, sums, acc)
+        n += 1
+    if n == 0:
+        raise ParameterError("no snapshots to average")
+    return acc.sums().scaled(1.0 / n)
 
 
 def _periodic_stress_compiled(snapshot: Snapshot, grid: UniformGrid, kernel: Gaussian, m: NDArray[np.int64],
@@ -439,7 +489,7 @@ def mercurycg_blocks(stat: MercuryStat, snapshots: Sequence[Snapshot], images: b
     """
     grid, kernel = mercurycg_setup(stat, mercury_compatible)
     if stat.time_averaged:
-        return [mercurycg_columns(mean_sums(mercurycg_sums(s, grid, kernel, images) for s in snapshots))]
+        return [mercurycg_columns(mercurycg_mean_sums(snapshots, grid, kernel, images))]
     out = []
     for t in stat.times:
         match = [s for s in snapshots if math.isclose(s.time, float(t), rel_tol=1e-4, abs_tol=1e-12)]

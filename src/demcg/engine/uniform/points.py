@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from .. import kfuncs as kf
 from .geometry import add_row, axis_range, image_point
 from .records import Grid, Images, Out
-from .simd import _fma20
+from .simd import _fma20, _fman
 
 
 # ------------------------------------------------------------------------------------------- items
@@ -192,7 +192,8 @@ def point_gauss3(y0: float, y1: float, y2: float, v: np.ndarray, out: Out, g: Gr
 
     The same weights as :func:`point_sphere` (products of per-axis factors inside the cutoff sphere), with
     the per-axis factors from a recurrence (exponent quadratic in the cell index; restarted every 16 cells)
-    and the common 20-value rows (particles) added with a fixed trip count.
+    and the common 20-value rows (particles) added with a fixed trip count, other rows (a selection of
+    sums, e.g. MercuryCG's 13) four values at a time (:func:`~.simd._fman`).
     """
     c = p[kf.P_CUTOFF]
     w = p[kf.P_WIDTH]
@@ -260,8 +261,7 @@ def point_gauss3(y0: float, y1: float, y2: float, v: np.ndarray, out: Out, g: Gr
                     if kv == 20:
                         _fma20(accf, ub, wgt, v)  # type: ignore[call-arg]
                     else:
-                        for q in range(kv):
-                            accf[ub + np.uint64(q)] += wgt * v[q]
+                        _fman(accf, ub, wgt, v, kv)
                 base += nch
 
 

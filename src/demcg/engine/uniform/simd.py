@@ -1,6 +1,7 @@
 """Hand-vectorised building blocks of the uniform-grid loops: LLVM intrinsics and branch-free polynomials.
 
 * :data:`_fma9`, :data:`_fma20`: ``arr[base:base + n] += wgt * v[:n]`` as four-wide fused multiply-adds;
+  :func:`_fman` the same for a run-time n (:data:`_fma4at` four values at an offset);
 * :data:`_dot4`, :data:`_dot8`, :func:`_dot4n`: short dot products as four-wide fused multiply-adds;
 * :func:`_erf_poly`, :func:`_exp_poly`: erf and exp by polynomials (straight-line code, so that a loop of
   them vectorises), with :func:`erf_poly_coeffs` the erf coefficients for a given range.
@@ -81,6 +82,41 @@ def _fma_intrinsic(n: int):  # type: ignore[no-untyped-def]
 
 _fma9 = _fma_intrinsic(9)  # a contact's nine stress values
 _fma20 = _fma_intrinsic(20)  # a particle's 20 values (N_PARTICLE_CHANNELS)
+
+
+@intrinsic
+def _fma4at(typingctx, arr, base, wgt, v, off):  # type: ignore[no-untyped-def]
+    """``arr[base + off:base + off + 4] += wgt * v[off:off + 4]`` as one four-wide fused multiply-add
+    (bounds unchecked, the caller's; both C-contiguous float64)."""
+    sig = types.void(arr, base, wgt, v, off)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        aty, bty, _, vty, oty = signature.args
+        o = context.cast(builder, args[4], oty, types.uint64)
+        b = builder.add(context.cast(builder, args[1], bty, types.uint64), o)
+        pa = builder.bitcast(_elem_ptr(context, builder, aty, args[0], b), _V4.as_pointer())
+        pv = _elem_ptr(context, builder, vty, args[3], o)
+        wv = builder.insert_element(ir.Constant(_V4, None), args[2], _I32(0))
+        wv = builder.shuffle_vector(wv, ir.Constant(_V4, None), ir.Constant(ir.VectorType(_I32, 4), [0] * 4))
+        r = builder.call(_fmuladd(builder, _V4), [wv, _load4(builder, pv, 0), builder.load(pa, align=8)])
+        builder.store(r, pa, align=8)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(cache=True, inline="always", fastmath=True)
+def _fman(arr: np.ndarray, base: np.uint64, wgt: float, v: np.ndarray, n: int) -> None:
+    """``arr[base:base + n] += wgt * v[:n]`` for any n: four-wide fused multiply-adds, then one at a time (a
+    plain loop over a short run-time n pays the loop vectoriser's alias checks and epilogue at every call)."""
+    off = np.uint64(0)
+    n4 = np.uint64(n - n % 4)
+    while off < n4:
+        _fma4at(arr, base, wgt, v, off)  # type: ignore[call-arg]
+        off += np.uint64(4)
+    while off < np.uint64(n):
+        arr[base + off] += wgt * v[off]
+        off += np.uint64(1)
 
 
 def _dot_intrinsic(n: int):  # type: ignore[no-untyped-def]
