@@ -414,15 +414,20 @@ def mercurycg_mean_sums(snapshots: Iterable[Snapshot], grid: UniformGrid, kernel
                         sums: Iterable[str] | None = MERCURY_SUMS) -> Sums:
     """MercuryCG's ``-timeaverage``: the mean of :func:`mercurycg_sums` over ``snapshots``, deposited into one
     running accumulator (no per-snapshot arrays: the same sums as :func:`mean_sums` of the per-snapshot sums,
-    to round-off)."""
+    to round-off). A lazy series (not a list or tuple, e.g. ``read_series(...)``) is read one snapshot ahead
+    by a helper thread (:func:`demcg.series.runner.prefetched`) while this one is deposited."""
+    from ..series.runner import prefetched
+
     acc = grid.accumulator(sums)
     n = 0
-    for s in snapshots:
+    for s in snapshots if isinstance(snapshots, Sequence) else prefetched(snapshots):
         _mercurycg_accumulate(s, grid, kernel, images, sums, acc)
         n += 1
     if n == 0:
         raise ParameterError("no snapshots to average")
-    return acc.sums().scaled(1.0 / n)
+    for a in acc.groups.values():  # in place: Sums.scaled would copy every sum, the absent ones' zeros too
+        a *= 1.0 / n
+    return acc.sums()
 
 
 def _periodic_stress_compiled(snapshot: Snapshot, grid: UniformGrid, kernel: Gaussian, m: NDArray[np.int64],
