@@ -518,3 +518,56 @@ def test_erf_and_exp_polynomials_of_the_3d_segment_path():
     ref = np.array([math.exp(t) for t in y])
     err = np.abs(exp_all(y) / ref - 1.0).max()
     assert err < 6e-15, err
+
+
+def test_fma_runs_equal_row_by_row_updates() -> None:
+    # simd._fma_run{9,13,20}: v * (fa g[goff + t]) added along a run of rows, v held in registers, equals the
+    # row-by-row update with the per-row weight (_fma9, _fma20, _fman for 13) bit for bit, including the
+    # n % 4 scalar tail (13) and an empty run
+    from numba import njit
+
+    from demcg.engine.uniform import simd
+
+    @njit(cache=False)
+    def runs(fn_id: int, acc: np.ndarray, base: int, stride: int, cnt: int, fa: float, g: np.ndarray, goff: int,
+             v: np.ndarray) -> None:
+        b, s, c, o = np.uint64(base), np.uint64(stride), np.uint64(cnt), np.uint64(goff)
+        if fn_id == 9:
+            simd._fma_run9(acc, b, s, c, fa, g, o, v)
+        elif fn_id == 13:
+            simd._fma_run13(acc, b, s, c, fa, g, o, v)
+        else:
+            simd._fma_run20(acc, b, s, c, fa, g, o, v)
+
+    @njit(cache=False, fastmath=True)  # as the engine's loops (the scalar tail contracted to a fused add)
+    def rows(n: int, acc: np.ndarray, base: int, stride: int, cnt: int, fa: float, g: np.ndarray, goff: int,
+             v: np.ndarray) -> None:
+        for t in range(cnt):
+            b, w = np.uint64(base + t * stride), fa * g[goff + t]
+            if n == 9:
+                simd._fma9(acc, b, w, v)
+            elif n == 20:
+                simd._fma20(acc, b, w, v)
+            else:
+                simd._fman(acc, b, w, v, n)
+
+    rng = np.random.default_rng(5)
+    for n in (9, 13, 20):
+        v = rng.normal(size=n)
+        g = rng.random(40)
+        for cnt, base, stride, goff in ((7, 3, n + 2, 5), (1, 0, n, 0), (0, 4, n, 2), (12, 11, 3 * n, 17)):
+            a = rng.normal(size=base + stride * max(cnt, 1) + n)
+            before = a.copy()
+            b = a.copy()
+            runs(n, a, base, stride, cnt, 0.37, g, goff, v)
+            rows(n, b, base, stride, cnt, 0.37, g, goff, v)
+            assert np.array_equal(a, b), (n, cnt)
+            changed = np.flatnonzero(a != before)
+            if cnt == 0:
+                assert changed.size == 0
+            else:  # exactly the n values of each of the cnt rows
+                want = (base + stride * np.arange(cnt)[:, None] + np.arange(n)[None, :]).reshape(-1)
+                assert set(changed.tolist()) <= set(want.tolist()) and changed.size >= want.size - 2, (n, cnt)
+        ref = np.zeros(n)
+        rows(n, ref, 0, n, 1, 1.0, np.ones(1), 0, v)
+        assert np.array_equal(ref, v)  # the reference itself adds 1.0 * v to zeros

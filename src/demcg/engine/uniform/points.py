@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from .. import kfuncs as kf
 from .geometry import add_row, axis_range, image_point
 from .records import Grid, Images, Out
-from .simd import _fma20, _fman
+from .simd import _fma20, _fma_run13, _fma_run20, _fman
 
 
 # ------------------------------------------------------------------------------------------- items
@@ -192,8 +192,9 @@ def point_gauss3(y0: float, y1: float, y2: float, v: np.ndarray, out: Out, g: Gr
 
     The same weights as :func:`point_sphere` (products of per-axis factors inside the cutoff sphere), with
     the per-axis factors from a recurrence (exponent quadratic in the cell index; restarted every 16 cells)
-    and the common 20-value rows (particles) added with a fixed trip count, other rows (a selection of
-    sums, e.g. MercuryCG's 13) four values at a time (:func:`~.simd._fman`).
+    and the values added along each column's run of cells inside the sphere with ``v`` in registers for the
+    common 20-value rows (particles) and MercuryCG's 13 (:data:`~.simd._fma_run20`, ``_fma_run13``), other
+    rows four values at a time (:func:`~.simd._fman`): the same numbers, cell by cell, as a per-cell test.
     """
     c = p[kf.P_CUTOFF]
     w = p[kf.P_WIDTH]
@@ -252,17 +253,25 @@ def point_gauss3(y0: float, y1: float, y2: float, v: np.ndarray, out: Out, g: Gr
             rz = math.sqrt(c2 - rxy)
             k0 = max(kz0, int(math.floor((y2 - rz - glo[2]) * ihz - 0.5)))
             k1 = min(kz1, int(math.floor((y2 + rz - glo[2]) * ihz - 0.5)) + 1)
+            # the cells of [k0, k1] inside the sphere: one run (uz is (u0 + m h)^2, monotone on either side
+            # of its minimum, and so is its rounding), trimmed from both ends with the per-cell test
+            while k0 <= k1 and rxy + uz[k0 - kz0] >= c2:
+                k0 += 1
+            while k1 >= k0 and rxy + uz[k1 - kz0] >= c2:
+                k1 -= 1
+            if k1 < k0:
+                continue
             base = i * si + j * sj + k0 * nch + out.ch0
-            for kk in range(k0, k1 + 1):
-                cidx = kk - kz0
-                if rxy + uz[cidx] < c2:
-                    wgt = fa * gz[cidx]
-                    ub = np.uint64(base)
-                    if kv == 20:
-                        _fma20(accf, ub, wgt, v)  # type: ignore[call-arg]
-                    else:
-                        _fman(accf, ub, wgt, v, kv)
-                base += nch
+            if kv == 20:
+                _fma_run20(accf, np.uint64(base), np.uint64(nch), np.uint64(k1 - k0 + 1), fa, gz,  # type: ignore[call-arg]
+                           np.uint64(k0 - kz0), v)
+            elif kv == 13:
+                _fma_run13(accf, np.uint64(base), np.uint64(nch), np.uint64(k1 - k0 + 1), fa, gz,  # type: ignore[call-arg]
+                           np.uint64(k0 - kz0), v)
+            else:
+                for kk in range(k0, k1 + 1):
+                    _fman(accf, np.uint64(base), fa * gz[kk - kz0], v, kv)
+                    base += nch
 
 
 # ----------------------------------------------------------------------------------------- drivers

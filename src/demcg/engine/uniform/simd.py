@@ -1,7 +1,8 @@
 """Hand-vectorised building blocks of the uniform-grid loops: LLVM intrinsics and branch-free polynomials.
 
 * :data:`_fma9`, :data:`_fma20`: ``arr[base:base + n] += wgt * v[:n]`` as four-wide fused multiply-adds;
-  :func:`_fman` the same for a run-time n (:data:`_fma4at` four values at an offset);
+  :func:`_fman` the same for a run-time n (:data:`_fma4at` four values at an offset); :data:`_fma_run9`,
+  :data:`_fma_run20`, :data:`_fma_run13` the same along a run of rows with per-row weights, ``v`` held in registers;
 * :data:`_dot4`, :data:`_dot8`, :func:`_dot4n`: short dot products as four-wide fused multiply-adds;
 * :func:`_erf_poly`, :func:`_exp_poly`: erf and exp by polynomials (straight-line code, so that a loop of
   them vectorises), with :func:`erf_poly_coeffs` the erf coefficients for a given range.
@@ -82,6 +83,50 @@ def _fma_intrinsic(n: int):  # type: ignore[no-untyped-def]
 
 _fma9 = _fma_intrinsic(9)  # a contact's nine stress values
 _fma20 = _fma_intrinsic(20)  # a particle's 20 values (N_PARTICLE_CHANNELS)
+
+
+def _fma_run_intrinsic(n: int):  # type: ignore[no-untyped-def]
+    """An intrinsic ``f(arr, base, stride, cnt, fa, g, goff, v)``: for t < cnt,
+    ``arr[base + t stride:base + t stride + n] += (fa * g[goff + t]) * v[:n]``, the n values of ``v`` loaded
+    once into registers (n // 4 four-wide fused multiply-adds and n % 4 scalar ones per row, as :data:`_fma20`
+    row by row: the same numbers). Unchecked: bounds are the caller's (C-contiguous float64 arrays,
+    unsigned base, stride, cnt and goff)."""
+
+    def run(typingctx, arr, base, stride, cnt, fa, g, goff, v):  # type: ignore[no-untyped-def]
+        sig = types.void(arr, base, stride, cnt, fa, g, goff, v)
+
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            aty, _, _, _, _, gty, _, vty = signature.args
+            arr_, base_, stride_, cnt_, fa_, g_, goff_, v_ = args
+            vp = _elem_ptr(context, builder, vty, v_, _I64(0))
+            n4 = n - n % 4
+            vregs = [_load4(builder, vp, off) for off in range(0, n4, 4)]
+            vtail = [builder.load(builder.gep(vp, [_I64(off)])) for off in range(n4, n)]
+            fma4 = _fmuladd(builder, _V4)
+            fma1 = _fmuladd(builder, _F64)
+            with cgutils.for_range(builder, cnt_) as loop:
+                t = loop.index
+                w = builder.fmul(fa_, builder.load(_elem_ptr(context, builder, gty, g_, builder.add(goff_, t))))
+                wv = builder.insert_element(ir.Constant(_V4, None), w, _I32(0))
+                wv = builder.shuffle_vector(wv, ir.Constant(_V4, None), ir.Constant(ir.VectorType(_I32, 4), [0] * 4))
+                ap = _elem_ptr(context, builder, aty, arr_, builder.add(base_, builder.mul(t, stride_)))
+                for q, off in enumerate(range(0, n4, 4)):
+                    pa = builder.bitcast(builder.gep(ap, [_I64(off)]), _V4.as_pointer())
+                    builder.store(builder.call(fma4, [wv, vregs[q], builder.load(pa, align=8)]), pa, align=8)
+                for q, off in enumerate(range(n4, n)):
+                    pa = builder.gep(ap, [_I64(off)])
+                    builder.store(builder.call(fma1, [w, vtail[q], builder.load(pa)]), pa)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    run.__name__ = run.__qualname__ = f"_fma_run{n}"
+    return intrinsic(run)
+
+
+_fma_run9 = _fma_run_intrinsic(9)  # a contact's nine stress values along a run of cells
+_fma_run20 = _fma_run_intrinsic(20)  # a particle's 20 values along a run of cells
+_fma_run13 = _fma_run_intrinsic(13)  # MercuryCG's 13 (validation.mercurycg.MERCURY_SUMS)
 
 
 @intrinsic
