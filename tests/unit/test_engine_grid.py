@@ -521,8 +521,8 @@ def test_erf_and_exp_polynomials_of_the_3d_segment_path():
 
 
 def test_fma_runs_equal_row_by_row_updates() -> None:
-    # simd._fma_run{9,13,20}: v * (fa g[goff + t]) added along a run of rows, v held in registers, equals the
-    # row-by-row update with the per-row weight (_fma9, _fma20, _fman for 13) bit for bit, including the
+    # simd._fma_run{13,20}: v * (fa g[goff + t]) added along a run of rows, v held in registers, equals the
+    # row-by-row update with the per-row weight (_fma20, _fman for 13) bit for bit, including the
     # n % 4 scalar tail (13) and an empty run
     from numba import njit
 
@@ -532,9 +532,7 @@ def test_fma_runs_equal_row_by_row_updates() -> None:
     def runs(fn_id: int, acc: np.ndarray, base: int, stride: int, cnt: int, fa: float, g: np.ndarray, goff: int,
              v: np.ndarray) -> None:
         b, s, c, o = np.uint64(base), np.uint64(stride), np.uint64(cnt), np.uint64(goff)
-        if fn_id == 9:
-            simd._fma_run9(acc, b, s, c, fa, g, o, v)
-        elif fn_id == 13:
+        if fn_id == 13:
             simd._fma_run13(acc, b, s, c, fa, g, o, v)
         else:
             simd._fma_run20(acc, b, s, c, fa, g, o, v)
@@ -544,15 +542,13 @@ def test_fma_runs_equal_row_by_row_updates() -> None:
              v: np.ndarray) -> None:
         for t in range(cnt):
             b, w = np.uint64(base + t * stride), fa * g[goff + t]
-            if n == 9:
-                simd._fma9(acc, b, w, v)
-            elif n == 20:
+            if n == 20:
                 simd._fma20(acc, b, w, v)
             else:
                 simd._fman(acc, b, w, v, n)
 
     rng = np.random.default_rng(5)
-    for n in (9, 13, 20):
+    for n in (13, 20):
         v = rng.normal(size=n)
         g = rng.random(40)
         for cnt, base, stride, goff in ((7, 3, n + 2, 5), (1, 0, n, 0), (0, 4, n, 2), (12, 11, 3 * n, 17)):

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from .. import kfuncs as kf
 from .geometry import ALL3, add9, column_range, interior_run, load_segment, segment_box, segment_frame
 from .records import Grid, Images, Out
-from .simd import _dot4n, _erf_poly, _exp_poly, _fma_run9
+from .simd import _dot4n, _erf_poly, _exp_poly, _fma9
 
 
 class PolyScratch(NamedTuple):
@@ -296,7 +296,7 @@ def seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, out: Out, g: G
        the line, [u_lo, u_hi] the part of the segment inside the sphere of radius c about x) in one
        branch-free loop that LLVM vectorises: exp and erf by polynomials (:func:`~.simd._exp_poly`,
        :func:`~.simd._erf_poly`; relative error < 6e-15, absolute < 4e-15); cells outside the sphere get zero.
-    3. ``v`` times the weights added to the column's cells, 4-wide, along each run (:data:`~.simd._fma_run9`).
+    3. ``v`` times the weights added to the column's cells, 4-wide (:func:`~.simd._fma9`).
 
     ``DN``, ``Q2``, ``W``, ``WQ`` (cells), ``runs`` (columns), ``tq`` (3 x maxc x 32 tables) and ``fxy``
     (32) are per-thread scratch.
@@ -441,18 +441,20 @@ def seg_gauss_point3(a: np.ndarray, e: np.ndarray, v: np.ndarray, out: Out, g: G
         W[t] = pref * ec * (_erf_poly(uh, cf, it2) - _erf_poly(ul, cf, it2))
     u = np.uint64(0)
     uq = np.uint64(0)
-    unch = np.uint64(nch)
-    for r in range(nr):  # v in registers along each run (1.0 * W[u]: the same numbers as _fma9 cell by cell)
-        base = np.uint64(runs[r, 0])
-        n1, n2, n3 = np.uint64(runs[r, 1]), np.uint64(runs[r, 2]), np.uint64(runs[r, 3])
-        _fma_run9(accf, base, unch, n1, 1.0, W, u, v)  # type: ignore[call-arg]
-        u += n1
-        base += n1 * unch
-        _fma_run9(accf, base, unch, n2, 1.0, WQ, uq, v)  # type: ignore[call-arg]
-        uq += n2
-        base += n2 * unch
-        _fma_run9(accf, base, unch, n3, 1.0, W, u, v)  # type: ignore[call-arg]
-        u += n3
+    for r in range(nr):
+        base = runs[r, 0]
+        for _ in range(runs[r, 1]):
+            _fma9(accf, np.uint64(base), W[u], v)  # type: ignore[call-arg]
+            base += nch
+            u += np.uint64(1)
+        for _ in range(runs[r, 2]):
+            _fma9(accf, np.uint64(base), WQ[uq], v)  # type: ignore[call-arg]
+            base += nch
+            uq += np.uint64(1)
+        for _ in range(runs[r, 3]):
+            _fma9(accf, np.uint64(base), W[u], v)  # type: ignore[call-arg]
+            base += nch
+            u += np.uint64(1)
 
 
 # ----------------------------------------------------------------------------------------- drivers

@@ -18,7 +18,7 @@ the exact Gaussian's :func:`~.gauss_segments.seg_gauss_point3`:
 2. their weights in one branch-free loop that LLVM vectorises: exp and erf by polynomials
    (:func:`~.simd._exp_poly`; :func:`_erf_poly30`, |error| < 1e-14 for |x| <= ``MERCURY_ERF_XMAX``), the
    support test as a select;
-3. ``v`` times the weights added to the cells, 4-wide, along each column's run (:data:`~.simd._fma_run9`).
+3. ``v`` times the weights added to the cells, 4-wide (:func:`~.simd._fma9`).
 
 :mod:`demcg.engine.dispatch` sends a segment here when ``(L + c) / (sqrt(2) w) <= MERCURY_ERF_XMAX`` (every
 erf argument inside the polynomial's range), ``c / (sqrt(2) w) <= ERF_POLY_XMAX`` (exp's range) and
@@ -41,7 +41,7 @@ from .gauss_segments import PolyScratch
 from .geometry import load_segment
 from .records import Grid, Images, Out
 from .segments import _box
-from .simd import _exp_poly, _fma_run9
+from .simd import _exp_poly, _fma9
 
 __all__ = ["MERCURY_ERF_XMAX", "mercury_erf_coeffs", "seg_mercury_gauss3", "run_mercury_gauss3",
            "mercury_periodic_stress"]
@@ -168,11 +168,12 @@ def seg_mercury_gauss3(a: np.ndarray, e: np.ndarray, v: np.ndarray, out: Out, g:
         val = K * _exp_poly(-min(q2, c2) * inv2w2) * (_erf_poly30((L - dn) * ws2i, cf) + _erf_poly30(dn * ws2i, cf))
         W[t] = val if (dn >= -c) and (dn <= L + c) and (q2 <= c2) else 0.0
     u = np.uint64(0)
-    unch = np.uint64(nch)
-    for r in range(nr):  # v in registers along each run (1.0 * W[u]: the same numbers as _fma9 cell by cell)
-        cnt = np.uint64(runs[r, 1])
-        _fma_run9(accf, np.uint64(runs[r, 0]), unch, cnt, 1.0, W, u, v)  # type: ignore[call-arg]
-        u += cnt
+    for r in range(nr):
+        base = runs[r, 0]
+        for _ in range(runs[r, 1]):
+            _fma9(accf, np.uint64(base), W[u], v)  # type: ignore[call-arg]
+            base += nch
+            u += np.uint64(1)
 
 
 @njit(cache=True, nogil=True)

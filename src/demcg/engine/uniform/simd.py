@@ -1,8 +1,8 @@
 """Hand-vectorised building blocks of the uniform-grid loops: LLVM intrinsics and branch-free polynomials.
 
 * :data:`_fma9`, :data:`_fma20`: ``arr[base:base + n] += wgt * v[:n]`` as four-wide fused multiply-adds;
-  :func:`_fman` the same for a run-time n (:data:`_fma4at` four values at an offset); :data:`_fma_run9`,
-  :data:`_fma_run20`, :data:`_fma_run13` the same along a run of rows with per-row weights, ``v`` held in registers;
+  :func:`_fman` the same for a run-time n (:data:`_fma4at` four values at an offset); :data:`_fma_run20`,
+  :data:`_fma_run13` the same along a run of rows with per-row weights, ``v`` held in registers;
 * :data:`_dot4`, :data:`_dot8`, :func:`_dot4n`: short dot products as four-wide fused multiply-adds;
 * :func:`_erf_poly`, :func:`_exp_poly`: erf and exp by polynomials (straight-line code, so that a loop of
   them vectorises), with :func:`erf_poly_coeffs` the erf coefficients for a given range.
@@ -124,7 +124,6 @@ def _fma_run_intrinsic(n: int):  # type: ignore[no-untyped-def]
     return intrinsic(run)
 
 
-_fma_run9 = _fma_run_intrinsic(9)  # a contact's nine stress values along a run of cells
 _fma_run20 = _fma_run_intrinsic(20)  # a particle's 20 values along a run of cells
 _fma_run13 = _fma_run_intrinsic(13)  # MercuryCG's 13 (validation.mercurycg.MERCURY_SUMS)
 
