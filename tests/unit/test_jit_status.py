@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import pty
 import select
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -43,26 +44,52 @@ def _run_on_pty(args: list[str], env: dict[str, str]) -> tuple[int, str]:
     return proc.wait(timeout=300), buf.decode("utf-8", "replace")
 
 
-def test_cli_status_line_on_a_terminal_only_when_compiling(tmp_path: Path) -> None:
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
-    # a 1-D profile of the demo case: its deposit loops are compiled on an empty cache (reading the demo
-    # compiles nothing since readers/openfoam/walks.py interprets small files)
-    cmd = [sys.executable, "-m", "demcg", "profile", str(demo_case()), "-o", str(tmp_path / "p.csv"), "--axis", "y",
-           "-n", "10", "-w", "1d", "-q", "--overwrite"]
-    rc, err = _run_on_pty(cmd, env)  # empty cache: compiled
+def _profile_cmd(out: Path, quiet: bool = True) -> list[str]:
+    """A 1-D profile of the demo case: its deposit loops are compiled on an empty cache (reading the demo
+    compiles nothing since readers/openfoam/walks.py interprets small files)."""
+    return [sys.executable, "-m", "demcg", "profile", str(demo_case()), "-o", str(out), "--axis", "y", "-n", "10",
+            "-w", "1d", "--overwrite", *(["-q"] if quiet else [])]
+
+
+#: the cache entry of one small loop the profile calls from Python (uniform/schedule.py's image expansion):
+#: removed from a warm cache, it alone is compiled again (~2 s instead of the whole profile's ~10 s)
+SMALL_LOOP = "schedule._expand-*"
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, Path]:
+    """The profile on a pseudo-terminal with an empty numba cache: (exit code, its stderr, the cache it filled)."""
+    tmp = tmp_path_factory.mktemp("jit")
+    cache = tmp / "numba-cache"
+    rc, err = _run_on_pty(_profile_cmd(tmp / "p.csv"), dict(os.environ, NUMBA_CACHE_DIR=str(cache)))
+    return rc, err, cache
+
+
+def test_cli_status_line_on_a_terminal_only_when_compiling(first_run: tuple[int, str, Path], tmp_path: Path) -> None:
+    rc, err, cache = first_run  # empty cache: compiled
     assert rc == 0
     assert STATUS_TEXT in err
-    rc, err = _run_on_pty(cmd, env)  # warm cache: loaded, not compiled
-    assert rc == 0
+    warm = tmp_path / "numba-cache"
+    shutil.copytree(cache, warm)
+    rc, err = _run_on_pty(_profile_cmd(tmp_path / "p.csv"), dict(os.environ, NUMBA_CACHE_DIR=str(warm)))
+    assert rc == 0  # warm cache: loaded, not compiled
     assert STATUS_TEXT not in err
 
 
-def test_cli_no_status_line_in_a_pipe(tmp_path: Path) -> None:
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
-    cmd = [sys.executable, "-m", "demcg", "profile", str(demo_case()), "-o", str(tmp_path / "p.csv"), "--axis", "y",
-           "-n", "10", "-w", "1d", "--overwrite"]  # compiles on this empty cache (see above), without -q
-    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+def test_cli_no_status_line_in_a_pipe(first_run: tuple[int, str, Path], tmp_path: Path) -> None:
+    """Compiling with stderr in a pipe (not a terminal): no status line. The run compiles one small loop: its
+    entry is removed from the warm cache of the first run, and numba writes it back (so it compiled)."""
+    cache = tmp_path / "numba-cache"
+    shutil.copytree(first_run[2], cache)
+    entries = list(cache.rglob(SMALL_LOOP))
+    assert entries, f"no {SMALL_LOOP} in the profile's numba cache: pick another loop it calls from Python"
+    for f in entries:
+        f.unlink()
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    res = subprocess.run(_profile_cmd(tmp_path / "p.csv", quiet=False), env=env, capture_output=True, text=True,
+                         timeout=600)  # without -q
     assert res.returncode == 0
+    assert list(cache.rglob(SMALL_LOOP)), "the run did not compile the loop removed from its cache"
     assert STATUS_TEXT not in res.stderr and STATUS_TEXT not in res.stdout
 
 
