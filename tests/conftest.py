@@ -43,10 +43,11 @@ def pytest_make_collect_report(collector: pytest.Collector):  # type: ignore[no-
 # --------------------------------------------------------------------------- end-to-end runs and the time table
 #: test files that run a real solver (OpenFOAM, LAMMPS, LIGGGHTS) end to end get the ``e2e`` marker
 E2E_FILES = "test_e2e_*.py"
-#: the files that took longest in the measured run (tests/README.md), longest first: handed out first
-LONGEST_FILES = ("test_e2e_openfoam_hopper.py", "test_lint.py", "test_e2e_openfoam.py", "test_cli_fields.py",
-                 "test_engine_grid.py", "test_jit_status.py", "test_docs.py", "test_interrupt.py",
-                 "test_parallel.py", "test_fuzz_engine.py", "test_robustness.py")
+#: the files that took longest in the measured run (tests/README.md: CPU s per file, cold numba cache),
+#: longest first: handed out first
+LONGEST_FILES = ("test_e2e_openfoam_hopper.py", "test_e2e_openfoam.py", "test_engine_grid.py", "test_lint.py",
+                 "test_docs.py", "test_jit_status.py", "test_parallel.py", "test_robustness.py",
+                 "test_interrupt.py", "test_openfoam_forces.py", "test_cli_fields.py")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
