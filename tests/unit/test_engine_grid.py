@@ -166,9 +166,11 @@ def test_cell_mode_equals_erf_cell_averages():
     c = w * cut
 
     def avg(y, axis):
+        """Cell averages along ``axis`` of the 1-D factor for centre(s) ``y`` (scalar, or shape (S,) -> (S, n))."""
+        y = np.asarray(y, float)[..., None]
         e = grid.lower[axis] + np.arange(grid.shape3[axis] + 1) * grid.spacing[axis] - y
         F = 0.5 * erf(np.clip(e, -c, c) / (w * math.sqrt(2))) / erf(c / (w * math.sqrt(2)))
-        return np.diff(F) / grid.spacing[axis]
+        return np.diff(F, axis=-1) / grid.spacing[axis]
 
     def weight(y):
         return np.einsum("i,j,k->ijk", avg(y[0], 0), avg(y[1], 1), avg(y[2], 2)).reshape(-1)
@@ -182,8 +184,9 @@ def test_cell_mode_equals_erf_cell_averages():
     tw[[0, -1]] *= 0.5
     sig = np.zeros((grid.n_cells, 3, 3))
     for q in range(cc.n):
-        a = p.position[cc.j[q]]
-        psi = sum(t * weight(a + si * cc.branch[q]) for si, t in zip(ss, tw, strict=True))
+        pts = p.position[cc.j[q]] + ss[:, None] * cc.branch[q]  # the 801 points of the segment
+        psi = np.einsum("s,si,sj,sk->ijk", tw, avg(pts[:, 0], 0), avg(pts[:, 1], 1), avg(pts[:, 2], 2),
+                        optimize=True).reshape(-1)
         sig -= np.outer(cc.force[q], cc.branch[q])[None] * psi[:, None, None]
     np.testing.assert_allclose(s.contact_stress, sig, rtol=0, atol=1e-5 * np.abs(sig).max())
 
