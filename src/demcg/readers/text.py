@@ -6,9 +6,11 @@ rows are parsed in one numpy call, with the file and line of the first bad value
 (:func:`parse_rows`).
 
 Fast path (issue 21: readers at disk speed): :func:`read_bytes` reads a whole (possibly gzipped) file at once and
-:func:`parse_block` parses a block of rows with numpy's C parser (``np.loadtxt``; correctly rounded, so the same
-floats bit for bit as Python's ``float``); the readers locate their blocks with ``bytes.find``/``count`` and fall
-back to the line-by-line parse (:func:`parse_rows`) whenever anything is unusual, so that a bad file gets the
+:func:`parse_block` parses a block of rows in C: a big one with pandas' parser (``read_csv(engine="c")``: since
+pandas 3.1 its one float converter is fast_float, correctly rounded; and it releases the GIL, so the series loop's
+read-ahead thread parses while the engine deposits), a small one with ``np.loadtxt`` (also correctly rounded): the
+same floats bit for bit as Python's ``float``. The readers locate their blocks with ``bytes.find``/``count`` and
+fall back to the line-by-line parse (:func:`parse_rows`) whenever anything is unusual, so that a bad file gets the
 same message, naming its line.
 """
 
@@ -158,21 +160,72 @@ def read_bytes(path: Path) -> bytes | None:
     return None if b"\r" in raw else raw
 
 
+#: a block of this many bytes or more is parsed by pandas' C parser, a smaller one by ``np.loadtxt``: pandas costs
+#: ~5 ms a call (0.4 ms for loadtxt: the two are even at ~1 MB) and ~0.3 s to import, which ``demcg info`` on a run
+#: of small snapshots need not pay; both are correctly rounded (the same bits, tests/unit/test_text_fast.py)
+PANDAS_FROM = 1 << 20
+
+#: the bytes of a block's rows that pandas' parse takes: anything else (letters: ``nan``, ``inf``, ``TRUE``, which
+#: pandas would read as numbers; tabs, ``\r``, ``_``) sends the block to the line-by-line parse
+_PLAIN = b"0123456789.+-eE \n"
+
+
 def parse_block(rows: bytes, n: int | None, ncol: int) -> FloatArray | None:
     """The (n, ncol) floats of ``n`` whitespace-separated rows (``rows``: their bytes, newline-terminated), parsed in
     C; ``None`` when they are not exactly that (a wrong count, a non-numeric or non-finite value): the caller then
-    parses them with :func:`parse_rows` for the message. ``n=None``: the non-blank lines, however many."""
+    parses them with :func:`parse_rows`, which names what is wrong. ``n=None``: the non-blank lines, however many.
+
+    Big blocks (:data:`PANDAS_FROM`) are parsed by pandas (:func:`_pandas_block`, which releases the GIL while it
+    parses), small ones by ``np.loadtxt``.
+    """
     if not rows.strip():
         return np.zeros((0, ncol)) if n in (0, None) else None
     if n == 0:
         return None
-    if n is not None and rows.count(b"\n") != n:  # a blank line among the rows (np.loadtxt would skip it)
+    if n is not None and rows.count(b"\n") != n:  # a blank line among the rows (the parsers would skip it)
         return None
+    if len(rows) >= PANDAS_FROM:
+        return _pandas_block(rows, n, ncol)
     try:
         arr = np.loadtxt(io.BytesIO(rows), dtype=np.float64, comments=None, encoding="latin1", ndmin=2)
     except ValueError:
         return None
     if arr.shape != (arr.shape[0] if n is None else n, ncol) or not np.all(np.isfinite(arr)):
+        return None
+    return arr
+
+
+def _pandas_block(rows: bytes, n: int | None, ncol: int) -> FloatArray | None:
+    """:func:`parse_block` by pandas' C parser (imported here: ``demcg --help`` must not pay its import), whose float
+    converter is fast_float (correctly rounded: the same bits as ``float``); ``None`` at anything but digits,
+    ``.+-eE``, single spaces between values and at most one after a row's last. With ``na_filter=False`` an empty
+    field is an error, never a NaN, so a short row, a doubled or a leading space fail; a space after the last value
+    (LAMMPS's ``dump local``, MercuryDPM's ``.fstat``) makes one more, empty, column: read as text and checked empty
+    in every row (a row with one value too many fails there)."""
+    if ncol < 1 or rows.startswith(b"\n") or rows.translate(None, _PLAIN):
+        return None
+    first = rows[:rows.find(b"\n")]
+    trailing = first.endswith(b" ")
+    if len(first.split()) != ncol:
+        return None
+    import pandas as pd
+
+    dtype: dict[int, type] = dict.fromkeys(range(ncol), np.float64)
+    if trailing:
+        dtype[ncol] = object
+    try:
+        df = pd.read_csv(io.BytesIO(rows), sep=" ", header=None, dtype=dtype, engine="c", na_filter=False,
+                         skip_blank_lines=False)
+    except (ValueError, pd.errors.ParserError):
+        return None
+    if df.shape != (df.shape[0] if n is None else n, ncol + trailing):
+        return None
+    if trailing:
+        if not (df[ncol].to_numpy() == "").all():
+            return None
+        df = df.iloc[:, :ncol]
+    arr = df.to_numpy(dtype=np.float64)
+    if not np.all(np.isfinite(arr)):
         return None
     return arr
 

@@ -162,15 +162,30 @@ class _Columns:
                                            f"{' '.join(self.block.columns)}'", self.block.line - 1)
 
 
+#: ids are parsed with the other columns as float64, exact only below 2**53: a larger id (LAMMPS built with
+#: -DLAMMPS_BIGBIG) could be read as its neighbour, so it is refused (:func:`_exact_ids`), never rounded
+ID_LIMIT = 2**53
+
+
+def _exact_ids(ids_f: FloatArray, blk: DumpBlock, what: str) -> IntArray:
+    """``ids_f`` (a column of ``blk``) as integers; a non-integer value, or one of 2**53 or more (not exactly a
+    float64: 9007199254740993 parses as ...992), is an error naming its line."""
+    whole = ids_f == np.floor(ids_f)
+    small = np.abs(ids_f) < ID_LIMIT
+    if not np.all(whole & small):
+        k = int(np.nonzero(~(whole & small))[0][0])
+        if not whole[k]:
+            raise InputError(blk.path, f"{what} {ids_f[k]!r} is not an integer", blk.line + k)
+        raise InputError(blk.path, f"{what} {ids_f[k]:.0f} is 2^53 or more: ids are read as float64, exact only up "
+                                   f"to {ID_LIMIT - 1}", blk.line + k)
+    return ids_f.astype(np.int64)
+
+
 def _ids(c: _Columns) -> IntArray:
-    """Atom ids, which must be integers."""
+    """Atom ids, which must be integers (below 2**53)."""
     if "id" not in c:
         raise c.missing("the atom id (id)")
-    ids_f = c.col("id")
-    if c.block.n and not np.all((ids_f == np.floor(ids_f)) & (np.abs(ids_f) < 2**62)):
-        k = int(np.argmin(ids_f == np.floor(ids_f)))
-        raise InputError(c.block.path, f"atom id {ids_f[k]!r} is not an integer", c.block.line + k)
-    return ids_f.astype(np.int64)
+    return _exact_ids(c.col("id"), c.block, "atom id")
 
 
 def _positions(c: _Columns) -> FloatArray:
@@ -274,10 +289,7 @@ class _IdRows:
         self.block = block
 
     def __call__(self, qids: FloatArray, blk: DumpBlock, what: str) -> IntArray:
-        q = qids.astype(np.int64)
-        if not np.all(q == qids):
-            bad = int(np.nonzero(q != qids)[0][0])
-            raise InputError(blk.path, f"{what} {qids[bad]!r} is not an integer", blk.line + bad)
+        q = _exact_ids(qids, blk, what)
         n = self.ids.shape[0]
         pos_ = np.searchsorted(self.ids, q)
         pos_c = np.minimum(pos_, n - 1)
