@@ -247,3 +247,14 @@ def test_ids_beyond_2_53_are_refused_not_rounded(tmp_path: Path, parser: str) ->
             with pytest.raises(InputError, match=rf"particles_210000\.dump:{k + 1}: atom id 9007199254740992 is "
                                                  r"2\^53 or more"):
                 next(L.read_series(path, L.list_times(path), contacts=False))
+
+
+def test_first_header_reads_the_first_block_of_every_fixture_dump(tmp_path: Path) -> None:
+    """The contact files' kinds are told from their first header, read from the file's first 64 KB: the same block
+    as the whole-file scan gives (data None), and for a damaged header the same error."""
+    for p in DUMPS:
+        assert _same(_dump_fields(D.first_header(p)), _dump_fields(next(D.read_blocks(p, parse=False)))), p
+    bad = tmp_path / "pair_1.dump"
+    bad.write_text("ITEM: TIMESTEP\n1\nITEM: NUMBER OF ENTRIES\nx\nITEM: ENTRIES a b\n")
+    with pytest.raises(InputError, match=r"pair_1\.dump:4: bad number of atoms/entries 'x'"):
+        D.first_header(bad)

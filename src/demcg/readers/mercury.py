@@ -314,7 +314,7 @@ def _fast_data_blocks(raw: bytes, want: set[float] | None, parse: bool) -> Itera
         ncol = 14 if len(hdr) == 8 else 8
         data = None
         if parse and (want is None or _has(want, hdr[1])):
-            data = parse_block(raw[int(nl[line]) + 1:int(nl[line + n]) + 1], n, ncol)
+            data = parse_block(raw[int(nl[line]) + 1:int(nl[line + n]) + 1], n, ncol, counted=True)
             if data is None:
                 raise _Slow
         yield _Block(hdr[1], hdr, data, line + 2)

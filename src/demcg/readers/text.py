@@ -170,19 +170,20 @@ PANDAS_FROM = 1 << 20
 _PLAIN = b"0123456789.+-eE \n"
 
 
-def parse_block(rows: bytes, n: int | None, ncol: int) -> FloatArray | None:
+def parse_block(rows: bytes, n: int | None, ncol: int, counted: bool = False) -> FloatArray | None:
     """The (n, ncol) floats of ``n`` whitespace-separated rows (``rows``: their bytes, newline-terminated), parsed in
     C; ``None`` when they are not exactly that (a wrong count, a non-numeric or non-finite value): the caller then
-    parses them with :func:`parse_rows`, which names what is wrong. ``n=None``: the non-blank lines, however many.
+    parses them with :func:`parse_rows`, which names what is wrong. ``n=None``: the non-blank lines, however many;
+    ``counted``: the caller has cut ``rows`` at the ``n``-th newline (they are not counted again).
 
     Big blocks (:data:`PANDAS_FROM`) are parsed by pandas (:func:`_pandas_block`, which releases the GIL while it
     parses), small ones by ``np.loadtxt``.
     """
-    if not rows.strip():
+    if not rows or rows.isspace():  # (isspace stops at the first other byte: no pass over the block, no copy)
         return np.zeros((0, ncol)) if n in (0, None) else None
     if n == 0:
         return None
-    if n is not None and rows.count(b"\n") != n:  # a blank line among the rows (the parsers would skip it)
+    if n is not None and not counted and rows.count(b"\n") != n:  # a blank line among the rows (the parsers would skip it)
         return None
     if len(rows) >= PANDAS_FROM:
         return _pandas_block(rows, n, ncol)

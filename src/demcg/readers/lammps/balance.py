@@ -82,9 +82,9 @@ def _residual(p: Particles, c: Contacts, w: Walls, g: FloatArray | None,
               total: FloatArray) -> tuple[FloatArray, float]:
     """Per-particle residual forces [N] and the force scale [N]."""
     summed = np.zeros((p.n, 3))
-    np.add.at(summed, c.i, c.force)
-    np.add.at(summed, c.j, -c.force)
-    np.add.at(summed, w.i, w.force)
+    for ax in range(3):  # np.bincount: ~10x np.add.at (the sums of a particle's contacts in the same order)
+        summed[:, ax] = (np.bincount(c.i, c.force[:, ax], p.n) - np.bincount(c.j, c.force[:, ax], p.n)
+                         + np.bincount(w.i, w.force[:, ax], p.n))
     weight = p.mass[:, None] * (np.zeros(3) if g is None else g)
     res = total - weight - summed
     parts = [np.abs(total).max(initial=0.0), np.abs(c.force).max(initial=0.0), np.abs(w.force).max(initial=0.0),

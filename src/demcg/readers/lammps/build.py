@@ -287,13 +287,23 @@ class _IdRows:
     def __init__(self, ids_sorted: IntArray, block: DumpBlock) -> None:
         self.ids = ids_sorted
         self.block = block
+        n = ids_sorted.shape[0]
+        self.table: IntArray | None = None  # row of each id when the ids are dense (a gather, ~5x searchsorted)
+        if n and 0 <= ids_sorted[0] and ids_sorted[-1] < 4 * n + 1024:
+            self.table = np.full(int(ids_sorted[-1]) + 1, -1, np.int64)
+            self.table[ids_sorted] = np.arange(n)
 
     def __call__(self, qids: FloatArray, blk: DumpBlock, what: str) -> IntArray:
         q = _exact_ids(qids, blk, what)
         n = self.ids.shape[0]
-        pos_ = np.searchsorted(self.ids, q)
-        pos_c = np.minimum(pos_, n - 1)
-        ok = (pos_ < n) & (self.ids[pos_c] == q) if n else np.zeros(q.shape, bool)
+        if self.table is not None:
+            inside = (q >= 0) & (q < self.table.shape[0])
+            pos_c = np.where(inside, self.table[np.where(inside, q, 0)], -1)
+            ok = pos_c >= 0
+        else:
+            pos_ = np.searchsorted(self.ids, q)
+            pos_c = np.minimum(pos_, n - 1)
+            ok = (pos_ < n) & (self.ids[pos_c] == q) if n else np.zeros(q.shape, bool)
         if not np.all(ok):
             bad = int(np.nonzero(~ok)[0][0])
             raise InputError(blk.path, f"{what} {q[bad]} is not in the particle dump {self.block.path.name} "

@@ -7,9 +7,11 @@ its first lines.
 
 from __future__ import annotations
 
+import gzip
 import io
 import math
 import re
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +25,7 @@ from ..text import Unusual as _Slow
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["DumpBlock", "is_dump", "atoms_columns", "has_positions", "is_wall_dump", "read_blocks"]
+__all__ = ["DumpBlock", "first_header", "is_dump", "atoms_columns", "has_positions", "is_wall_dump", "read_blocks"]
 
 #: a box bound as LAMMPS writes it since 2014 (``%-1.16e``: 16 decimals and an exponent; the
 #: real LAMMPS runs in tests/fixtures/lammps, while LIGGGHTS 3 writes ``%g``: tests/fixtures/liggghts)
@@ -164,6 +166,42 @@ def read_blocks(path: Path, want: set[int] | None = None, parse: bool = True) ->
     yield from fast_else_lines(fast, lambda: _line_blocks(path, want, parse))
 
 
+def first_header(path: Path) -> DumpBlock | None:
+    """The first block of a dump, unparsed (``data`` None; ``None`` for a file without blocks), from its first
+    64 KB when they hold a well-formed header, else from :func:`read_blocks` (which names what is wrong)."""
+    try:
+        with (gzip.open(path, "rb") if path.suffix == ".gz" else open(path, "rb")) as fh:
+            head = fh.read(65536)
+    except (OSError, EOFError, zlib.error):
+        head = b""
+    item = max(head.find(b"ITEM: ATOMS"), head.find(b"ITEM: ENTRIES"))
+    stop = head.find(b"\n", item) + 1 if item >= 0 else 0
+    if head.startswith(b"ITEM: TIMESTEP") and stop > 0 and b"\r" not in head[:stop]:
+        try:
+            h = _fast_header(head[:stop].decode("latin1"), path)
+        except _Slow:
+            pass
+        else:
+            assert h.timestep is not None
+            line = head.count(b"\n", 0, stop) + 1
+            return DumpBlock(path, h.timestep, h.kind, h.columns, None, h.lo, h.hi, h.flags, line, h.time, h.units,
+                             h.full_precision_box)
+    return next(read_blocks(path, parse=False), None)
+
+
+def _fast_header(head: str, path: Path) -> _Header:
+    """The header of a block from its text (its ``ITEM:`` lines and their values); :class:`_Slow` if it is not
+    exactly one well-formed header."""
+    src = _Lines(SafeText(io.StringIO(head), path), path)
+    try:
+        h = _read_header(src, src.need("ITEM"))
+    except InputError:
+        raise _Slow from None
+    if src.next() is not None:  # the header text held more than its items
+        raise _Slow
+    return h
+
+
 def _fast_blocks(raw: bytes, path: Path, want: set[int] | None, parse: bool) -> Iterator[DumpBlock]:
     """:func:`read_blocks` over the bytes of the whole file; raises :class:`_Slow` at anything unusual."""
     pos, lineno, end = 0, 0, len(raw)
@@ -185,15 +223,9 @@ def _fast_blocks(raw: bytes, path: Path, want: set[int] | None, parse: bool) -> 
             raise _Slow
         hend += 1
         head = raw[start:hend].decode("latin1")
-        src = _Lines(SafeText(io.StringIO(head), path), path)
-        try:
-            h = _read_header(src, src.need("ITEM"))
-        except InputError:
-            raise _Slow from None
-        if src.next() is not None:  # the header text held more than its items
-            raise _Slow
+        h = _fast_header(head, path)
         assert h.timestep is not None and h.natoms is not None
-        first = lineno + src.lineno + 1
+        first = lineno + head.count("\n") + 1
         nxt = raw.find(b"ITEM:", hend)
         nxt = end if nxt < 0 else nxt
         k = nxt  # the rows end before the blank lines after them (found without copying the block)
@@ -206,8 +238,9 @@ def _fast_blocks(raw: bytes, path: Path, want: set[int] | None, parse: bool) -> 
         if raw.count(b"\n", hend, stop) + (not ended) != h.natoms:
             raise _Slow
         data = None
-        if parse and (want is None or h.timestep in want):  # the rows copied out only to be parsed
-            data = parse_block(raw[hend:stop] if ended else raw[hend:stop] + b"\n", h.natoms, len(h.columns))
+        if parse and (want is None or h.timestep in want):  # the rows copied out only to be parsed (counted above)
+            data = parse_block(raw[hend:stop] if ended else raw[hend:stop] + b"\n", h.natoms, len(h.columns),
+                               counted=True)
             if data is None:
                 raise _Slow
         yield DumpBlock(path, h.timestep, h.kind, h.columns, data, h.lo, h.hi, h.flags, first, h.time, h.units,

@@ -16,7 +16,7 @@ from typing import Any
 from ...errors import InputError
 from ..script import Script
 from .columns import classify
-from .dump import DumpBlock, is_dump, is_wall_dump, read_blocks
+from .dump import DumpBlock, first_header, is_dump, is_wall_dump, read_blocks
 from .series import expand, name_pattern, sort_key, step_from_name
 
 __all__ = ["LocalIndex"]
@@ -58,7 +58,7 @@ class LocalIndex:
                 continue
             if is_dump(f) != "ENTRIES":
                 continue
-            b = next(read_blocks(f, parse=False), None)
+            b = first_header(f)
             if b is None:
                 continue
             lkind = classify(b, self.script)
@@ -83,6 +83,7 @@ class LocalIndex:
     def find(self, kind: str, step: int) -> DumpBlock | None:
         """The parsed block of ``kind`` (``"pair"`` or ``"wall"``) at time step ``step``, None if absent."""
         idx = self.index[kind]
+        got: DumpBlock | None = None
         if step not in idx:
             files = self.files[kind]
             byname = [f for f in files if step_from_name(f) == step]
@@ -90,15 +91,18 @@ class LocalIndex:
                 if f in self.scanned:
                     continue
                 self.scanned.add(f)
-                for k, b in enumerate(read_blocks(f, parse=False)):
+                for k, b in enumerate(read_blocks(f, want={step})):  # indexed, and the wanted block parsed, at once
                     if b.kind != "ENTRIES" and not (kind == "wall" and is_wall_dump(f)):
                         raise InputError(f, "not a dump local file (no 'ITEM: ENTRIES' header)" if kind == "pair" else
                                          "neither a dump local file (ITEM: ENTRIES) nor a per-atom wall dump "
                                          "(ITEM: ATOMS id f_ID[1..8] of a fix wall/gran ... contacts)", b.line - 1)
-                    idx.setdefault(b.timestep, (f, k))
+                    if idx.setdefault(b.timestep, (f, k)) == (f, k) and b.timestep == step:
+                        got = b
                 if step in idx:
                     break
         if step not in idx:
             return None
+        if got is not None:
+            return got
         f, k = idx[step]
         return next(b for i, b in enumerate(read_blocks(f, want={step})) if i == k)
