@@ -17,7 +17,13 @@ numbers (one file per snapshot, as the runs write them), the MercuryDPM ``.data`
 N times under new times (one file each, as MercuryDPM writes them); the speed is then also given in MB/s of
 text read per CPU second (one core).
 
-Single-threaded (text parsing in numpy, one core). Give the load average (``uptime``) with the numbers.
+``--particles P`` (with ``--tile``) also reads the LAMMPS chute tiled in x and y to ~P particles a snapshot
+(:mod:`workload_data`, as ``bench_workload.py`` writes it: 5 snapshots, one particle and one contact file each),
+whose blocks are big enough (>= 1 MB) for pandas' parser (readers/text.py ``PANDAS_FROM``); the shared runs'
+blocks (~0.8 MB) are parsed by ``np.loadtxt``.
+
+Single-threaded (one core: the series read in order, no read-ahead). Give the load average (``uptime``) with the
+numbers.
 """
 
 from __future__ import annotations
@@ -107,12 +113,19 @@ def _tile_mercury(src: Path, dst: Path, n: int) -> None:
     shutil.copy(src / "chute.restart", dst / "chute.restart")
 
 
-def _tiled(shared: Path, n: int, root: Path) -> dict[str, tuple[Path, int]]:
+def _tiled(shared: Path, n: int, root: Path, particles: int) -> dict[str, tuple[Path, int]]:
     """The tiled cases under ``root``: name -> (path to read, bytes of text the reader parses)."""
+    out = {}
+    if particles:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from workload_data import make_series
+
+        make_series(shared / "data/lammps/chute", root / "lammps_xy", 5, particles)
+        post = root / "lammps_xy/post"
+        out["lammps-xy"] = (post, sum(f.stat().st_size for f in post.glob("*.dump")))
     _tile_dumps(shared / "data/lammps/chute/post", root / "lammps/post", n, "*.dump")
     _tile_dumps(shared / "data/liggghts/chute/post", root / "liggghts/post", n, "*.dump")
     _tile_mercury(shared / "data/mercury/chute", root / "mercury", n)
-    out = {}
     for name, path, glob in (("lammps", root / "lammps/post", "*.dump"),
                              ("liggghts", root / "liggghts/post", "*.dump"),
                              ("mercury", root / "mercury/chute.data", "chute.[df]*")):
@@ -128,6 +141,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--cases", nargs="+", choices=sorted(CASES), default=list(CASES))
     ap.add_argument("--tile", type=int, default=0, help="read big tiled copies of the runs (N copies, under /tmp)")
+    ap.add_argument("--particles", type=int, default=0, help="with --tile: also the LAMMPS chute tiled in x, y to ~P "
+                                                             "particles a snapshot")
     args = ap.parse_args()
     shared = _shared(args.shared)
     tmp = Path(tempfile.mkdtemp(prefix="bench_read_dem_", dir="/tmp")) if args.tile else None
@@ -140,13 +155,13 @@ def main() -> None:
 
 def _measure(args: argparse.Namespace, shared: Path, tmp: Path | None) -> None:
     """Time every case of ``args`` in each tree, alternately, and print a line per case."""
-    tiled = _tiled(shared, args.tile, tmp) if tmp is not None else {}
+    tiled = _tiled(shared, args.tile, tmp, args.particles) if tmp is not None else {}
     trees = {"this": REPO / "src"}
     if args.baseline is not None:
         trees["baseline"] = args.baseline.resolve()
     print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    for name in args.cases:
-        rel, opts = CASES[name]
+    for name in args.cases + (["lammps-xy"] if "lammps-xy" in tiled else []):
+        rel, opts = CASES.get(name, ("", {}))
         path, nbytes = tiled[name] if tiled else (shared / rel, 0)
         times: dict[str, list[float]] = {t: [] for t in trees}
         cpus: dict[str, list[float]] = {t: [] for t in trees}

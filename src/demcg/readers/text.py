@@ -174,7 +174,8 @@ def parse_block(rows: bytes, n: int | None, ncol: int, counted: bool = False) ->
     """The (n, ncol) floats of ``n`` whitespace-separated rows (``rows``: their bytes, newline-terminated), parsed in
     C; ``None`` when they are not exactly that (a wrong count, a non-numeric or non-finite value): the caller then
     parses them with :func:`parse_rows`, which names what is wrong. ``n=None``: the non-blank lines, however many;
-    ``counted``: the caller has cut ``rows`` at the ``n``-th newline (they are not counted again).
+    ``counted``: the caller has cut ``rows`` at the ``n``-th newline (they are not counted again; a big block's
+    rows never are: pandas' parse gives their number).
 
     Big blocks (:data:`PANDAS_FROM`) are parsed by pandas (:func:`_pandas_block`, which releases the GIL while it
     parses), small ones by ``np.loadtxt``.
@@ -183,10 +184,10 @@ def parse_block(rows: bytes, n: int | None, ncol: int, counted: bool = False) ->
         return np.zeros((0, ncol)) if n in (0, None) else None
     if n == 0:
         return None
-    if n is not None and not counted and rows.count(b"\n") != n:  # a blank line among the rows (the parsers would skip it)
-        return None
-    if len(rows) >= PANDAS_FROM:
+    if len(rows) >= PANDAS_FROM:  # (its count of rows is its shape: a blank line is an error there, not skipped)
         return _pandas_block(rows, n, ncol)
+    if n is not None and not counted and rows.count(b"\n") != n:  # a blank line among the rows (loadtxt skips it)
+        return None
     try:
         arr = np.loadtxt(io.BytesIO(rows), dtype=np.float64, comments=None, encoding="latin1", ndmin=2)
     except ValueError:

@@ -235,14 +235,13 @@ def _fast_blocks(raw: bytes, path: Path, want: set[int] | None, parse: bool) -> 
         stop = hend if last == 0 else raw.find(b"\n", hend + last)
         stop = end if stop < 0 else stop + (last > 0)
         ended = raw.endswith(b"\n", 0, stop) or stop == hend  # else the last row lacks its newline
-        if raw.count(b"\n", hend, stop) + (not ended) != h.natoms:
-            raise _Slow
         data = None
-        if parse and (want is None or h.timestep in want):  # the rows copied out only to be parsed (counted above)
-            data = parse_block(raw[hend:stop] if ended else raw[hend:stop] + b"\n", h.natoms, len(h.columns),
-                               counted=True)
+        if parse and (want is None or h.timestep in want):  # the rows copied out only to be parsed (and counted)
+            data = parse_block(raw[hend:stop] if ended else raw[hend:stop] + b"\n", h.natoms, len(h.columns))
             if data is None:
                 raise _Slow
+        elif raw.count(b"\n", hend, stop) + (not ended) != h.natoms:
+            raise _Slow
         yield DumpBlock(path, h.timestep, h.kind, h.columns, data, h.lo, h.hi, h.flags, first, h.time, h.units,
                         h.full_precision_box)
         lineno = first - 1 + h.natoms
