@@ -279,3 +279,19 @@ def test_a_bad_contact_dump_read_beside_the_particles_names_its_line(tmp_path: P
     with pytest.raises(InputError, match=r"contacts_pp_210000\.dump:12: non-numeric value '1\.0\.0'"):
         list(L.read_series(path, L.list_times(path)))
     assert threading.active_count() == before
+
+
+def test_demcg_info_on_small_snapshots_does_not_import_pandas() -> None:
+    """pandas (~0.3 s to import) parses only blocks of 1 MB or more: ``demcg info`` on a run of small snapshots (the
+    LAMMPS fixture: 2770 atoms, ~0.8 MB a dump) never imports it (a fresh interpreter)."""
+    import json
+    import subprocess
+    import sys
+
+    code = ("import contextlib, io, json, sys\nfrom demcg.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):\n"
+            f"    rc = main(['info', {str(FIX / 'lammps' / 'post')!r}])\n"
+            "print(json.dumps([rc, 'pandas' in sys.modules, 'numpy' in sys.modules]))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == [0, False, True]  # read (numpy), without pandas

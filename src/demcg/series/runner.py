@@ -6,7 +6,8 @@ a :class:`~demcg.series.loop.Job` (mesh, kernel, contacts), and decides where th
 
 * serial (``scheduler=None``): the loop of :func:`demcg.series.loop.serial` here; a lazy series (anything
   but a list or tuple) is read one snapshot ahead in a helper thread (:func:`prefetched`), so reading
-  overlaps the deposit (the engine's compiled loops release the GIL; the text readers hold it); with
+  overlaps the deposit (the engine's compiled loops release the GIL, and so does pandas' parser of the text
+  readers' big blocks; their Python parts and small blocks' np.loadtxt hold it); with
   ``prefetch="process"`` a :class:`~demcg.readers.SnapshotSeries` is read one snapshot ahead in a
   separate process instead (:func:`read_ahead_in_process`: reading then overlaps everything done here,
   the Python parts of the deposit and the averaging included, at the cost of a process start and one
