@@ -260,11 +260,9 @@ def test_first_header_reads_the_first_block_of_every_fixture_dump(tmp_path: Path
         D.first_header(bad)
 
 
-def test_a_bad_contact_dump_read_beside_the_particles_names_its_line(tmp_path: Path) -> None:
-    """The contact dump of a snapshot is parsed in a helper thread beside its particle dump: its error still comes
-    out of the reader naming the contact file and line, and the helper thread is gone afterwards."""
-    import threading
-
+def test_a_bad_contact_dump_names_its_line(tmp_path: Path) -> None:
+    """A contact dump's wanted block is parsed in the read that indexes the file: its error still comes out of the
+    reader naming the contact file and line."""
     from demcg.readers import lammps as L
 
     post = FIX / "lammps" / "post"
@@ -274,11 +272,9 @@ def test_a_bad_contact_dump_read_beside_the_particles_names_its_line(tmp_path: P
             lines[11] = lines[11].replace(lines[11].split()[3], "1.0.0", 1)
         (tmp_path / name[:-3]).write_text("".join(lines))
     (tmp_path / "log.lammps").write_bytes((FIX / "lammps" / "log.lammps").read_bytes())
-    before = threading.active_count()
     path = tmp_path / "particles_210000.dump"
     with pytest.raises(InputError, match=r"contacts_pp_210000\.dump:12: non-numeric value '1\.0\.0'"):
         list(L.read_series(path, L.list_times(path)))
-    assert threading.active_count() == before
 
 
 def test_demcg_info_on_small_snapshots_does_not_import_pandas() -> None:

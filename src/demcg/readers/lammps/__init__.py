@@ -67,7 +67,6 @@ by :mod:`demcg.readers.text`.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -115,21 +114,18 @@ def read_series(path: Path, times: Sequence[float], **options: Any) -> Iterator[
     ser = scan(Path(path), options)
     cache: LocalIndex | None = None
     said = BalanceWarnings()  # the force-balance warnings, said once: the worst snapshot and how many exceeded
-    pool = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="demcg-contacts")
     try:
         for n, t in enumerate(times):
             k = nearest(ser.times, t, Path(path))
             e = ser.entries[k]
+            block = next(b for i, b in enumerate(read_blocks(e.file, want={e.timestep})) if i == e.ordinal)
             if cache is None:
                 cache = LocalIndex(e.file, options, ser.script)
-            cache.read_ahead("pair", e.timestep, pool)  # the contact dump parsed beside the particle dump
-            block = next(b for i, b in enumerate(read_blocks(e.file, want={e.timestep})) if i == e.ordinal)
             snap = build(block, ser, cache, options, ser.times[k], said)
             if n == len(times) - 1:
                 said.flush()  # before the last snapshot is handed out (its consumer may stop right after)
             yield snap
     finally:  # a reading stopped early says what it found so far
-        pool.shutdown(wait=True, cancel_futures=True)
         said.flush()
 
 

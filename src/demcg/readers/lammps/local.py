@@ -9,7 +9,6 @@ the one named after the wanted step first, the others only when it is not there.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import warnings
 from pathlib import Path
 from typing import Any
@@ -33,7 +32,6 @@ class LocalIndex:
         self.index: dict[str, dict[int, tuple[Path, int]]] = {"pair": {}, "wall": {}}
         self.scanned: set[Path] = set()
         self.unread: list[Path] = []  # dump local files found but not understood
-        self._ahead: dict[tuple[str, int], cf.Future[DumpBlock | None]] = {}  # blocks being read (read_ahead)
         for kind, key in (("pair", "contacts"), ("wall", "walls")):
             spec = opts.get(key)
             if spec is False:
@@ -82,26 +80,8 @@ class LocalIndex:
             warnings.warn(f"{f}{more}: dump local file ignored: its c_ID[k] columns cannot be told apart ({why}); "
                           "put the log or input next to the dumps or one folder up, or give input= or contact_columns=", stacklevel=4)
 
-    def read_ahead(self, kind: str, step: int, pool: cf.Executor) -> None:
-        """Start reading the block of ``kind`` at ``step`` in ``pool`` (one helper thread: pandas' parser releases the
-        GIL, so a snapshot's contact dump is parsed beside its particle dump); :meth:`find` then waits for it and
-        raises its error, if any. Nothing is started when that kind is not read (``contacts=False``, no file)."""
-        if self.opts.get("contacts" if kind == "pair" else "walls") is False or not self.files[kind]:
-            return
-        if not self._ahead:  # (one at a time: find() and this thread never touch the index together)
-            self._ahead[(kind, step)] = pool.submit(self._find, kind, step)
-
     def find(self, kind: str, step: int) -> DumpBlock | None:
         """The parsed block of ``kind`` (``"pair"`` or ``"wall"``) at time step ``step``, None if absent."""
-        for key, fut in list(self._ahead.items()):
-            del self._ahead[key]
-            block = fut.result()  # waits (the index is never used by two threads at once); raises the helper's error
-            if key == (kind, step):
-                return block
-        return self._find(kind, step)
-
-    def _find(self, kind: str, step: int) -> DumpBlock | None:
-        """:meth:`find`, here."""
         idx = self.index[kind]
         got: DumpBlock | None = None
         if step not in idx:
