@@ -12,6 +12,7 @@ Usage::
     python benchmarks/bench_engine.py --full        # also N = 1e6
     python benchmarks/bench_engine.py --sizes 10000 --no-reference
     python benchmarks/bench_engine.py --sizes 1000000 --kernels gauss --meshes 1d --no-reference
+    python benchmarks/bench_engine.py --sizes 100000 --kernels heaviside --no-reference --repeat 7
 """
 
 from __future__ import annotations
@@ -131,13 +132,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reference-size", type=int, default=100_000)
     ap.add_argument("--meshes", default="all", help="all, or a comma list of 3d,2d,1d")
     ap.add_argument("--kernels", default="all",
-                    help="all, gauss (Gaussian point/cell and Heaviside only) or gauss-point (Gaussian point only)")
+                    help="all, gauss (Gaussian point/cell and Heaviside only), gauss-point (Gaussian point only) "
+                         "or heaviside (Heaviside only)")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="deposit each case this many times and report the run of least CPU time")
     args = ap.parse_args(argv)
     sizes = args.sizes or ([10_000, 100_000] + ([1_000_000] if args.full else []))
     w = 1.0
     kernels: list[Kernel] = [Gaussian(w), Gaussian(w, mode="cell"), Heaviside()]
     if args.kernels == "gauss-point":
         kernels = [Gaussian(w)]
+    if args.kernels == "heaviside":
+        kernels = [Heaviside()]
     if args.kernels == "all":
         kernels += [Lucy(3.0), Lucy(3.0, mode="cell")]
     # warm-up (compilation, cached on disk afterwards)
@@ -155,7 +161,13 @@ def main(argv: list[str] | None = None) -> int:
             for gname, g in grids(snap, k.support).items():
                 if args.meshes != "all" and gname[:2].lower() not in args.meshes.lower().split(","):
                     continue
-                dt, cpu, peak, s = timed(g, snap, k)
+                best = None
+                for _ in range(max(1, args.repeat)):
+                    s = None  # the previous run's sums freed before the next one allocates
+                    dt, cpu, peak, s = timed(g, snap, k)
+                    if best is None or cpu < best[1]:
+                        best = (dt, cpu, peak)
+                dt, cpu, peak = best
                 results.setdefault((k.name, gname), []).append((snap.particles.n, cpu))
                 print(f"{snap.particles.n:>8} {snap.contacts.n:>9} {k.name:<34} {gname:<20} {g.n_cells:>9} "
                       f"{dt:>10.3f} {cpu:>8.3f} {peak:>13.0f}", flush=True)

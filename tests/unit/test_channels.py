@@ -173,6 +173,50 @@ def test_symmetric_tensors_take_six_channels() -> None:
     assert np.abs(s.contact_stress - np.swapaxes(s.contact_stress, 1, 2)).max() > 1e-3  # not symmetric
 
 
+def _particle_values(snap: Snapshot) -> dict[str, np.ndarray]:
+    """The per-particle values of the particle sums, written out with NumPy (the definitions of
+    :mod:`demcg.engine.sums`: m, V, 1, d, m v, m v_a v_b, contact number, sum of n_a n_b over the contacts)."""
+    p, c = snap.particles, snap.contacts
+    mv = p.mass[:, None] * p.velocity
+    nrm = c.normal
+    iu = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+
+    def per_particle(w: np.ndarray) -> np.ndarray:
+        return np.bincount(c.i, weights=w, minlength=p.n) + np.bincount(c.j, weights=w, minlength=p.n)
+
+    return {"mass": p.mass, "volume": p.volume, "number": np.ones(p.n), "diameter": p.diameter, "momentum": mv,
+            "momentum_flux": np.stack([mv[:, a] * p.velocity[:, b] for a, b in iu], 1),
+            "contact_number": per_particle(np.ones(c.n)),
+            "fabric": np.stack([per_particle(nrm[:, a] * nrm[:, b]) for a, b in iu], 1)}
+
+
+@pytest.mark.parametrize("one_contact", [False, True])
+def test_particle_items_are_the_per_particle_values(one_contact: bool) -> None:
+    """The particle items (built channel by channel into a transposed array, the normals from the branch
+    columns) carry exactly the values of the definitions, for every sum and for a selection, and leave the
+    snapshot untouched (one contact: a (1, 3) branch whose transpose is contiguous, once divided in place)."""
+    snap = packing()
+    if one_contact:
+        p, c = snap.particles, snap.contacts
+        snap = Snapshot.from_arrays(p.position, 1.0, density=2.0, velocity=p.velocity, contact_i=c.i[:1],
+                                    contact_j=c.j[:1], contact_force=c.force[:1], bounds=[[0, 0, 0], [6, 6, 6]])
+    before = {name: getattr(snap.contacts, name).copy() for name in ("i", "j", "force", "branch", "point")}
+    ref = _particle_values(snap)
+    for sel in (None, ["fabric", "mass"], ["momentum_flux"], ["contact_number", "volume"]):
+        layout = channel_layout(sel)
+        items = prepare_items(snap, layout=layout)
+        vals = items.points[0][1]
+        g0 = layout.groups[0][0]
+        assert vals.flags.c_contiguous and vals.dtype == np.float64
+        assert vals.shape == (snap.particles.n, layout.groups[0][1] - g0)
+        for name, (c0, width) in layout.channels.items():
+            if c0 < layout.groups[0][1]:
+                got = vals[:, c0 - g0:c0 - g0 + width]
+                assert got.tobytes() == np.ascontiguousarray(ref[name].reshape(len(got), width)).tobytes(), name
+    for name, arr in before.items():
+        assert getattr(snap.contacts, name).tobytes() == arr.tobytes(), name
+
+
 def test_unknown_field_and_fields_not_computed() -> None:
     snap = packing()
     grid, kernel = _grids(snap)[0]

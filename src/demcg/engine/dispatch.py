@@ -190,7 +190,7 @@ def deposit_uniform(g: Grid, items: Items, p: FloatArray, periodic: NDArray[np.b
     for a, e, vals, ch0 in items.segments:
         if a.shape[0] == 0:
             continue
-        e = np.ascontiguousarray(e * g.res[None, :])
+        e = np.ascontiguousarray(e, dtype=np.float64) if g.res.all() else np.ascontiguousarray(e * g.res[None, :])
         a = np.ascontiguousarray(a)
         vals = np.ascontiguousarray(vals)
         out = out_for(ch0)

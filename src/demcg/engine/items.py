@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from ..snapshot import Snapshot, minimum_image
 from .sums import SUM_NAMES, Sums, check_sums
-from .symmetric import SYM6, mirror
+from .symmetric import SYM6, mirror_all
 
 FloatArray = NDArray[np.float64]
 
@@ -114,6 +114,7 @@ def sums_from_groups(accs: dict[int, FloatArray], n_cells: int, layout: Layout =
     (``np.zeros``: pages never written are not resident).
     """
     out = {}
+    sym: dict[str, FloatArray] = {}  # the 6-channel tensors, mirrored together (one pass over the cells)
     for name in SUM_NAMES:
         nc = SUM_WIDTH[name]
         shape = (n_cells, 3, 3) if nc in (6, 9) else (n_cells,) if nc == 1 else (n_cells, nc)
@@ -124,9 +125,11 @@ def sums_from_groups(accs: dict[int, FloatArray], n_cells: int, layout: Layout =
         g0 = layout.group(c0)[0]
         v = accs[g0][:, c0 - g0:c0 - g0 + nc]
         if nc == 6:
-            out[name] = mirror(v)
+            sym[name] = v
             continue
         out[name] = v[:, 0] if nc == 1 else v.reshape(shape)
+    if sym:
+        out.update(zip(sym, mirror_all(*sym.values()), strict=True))
     return Sums(**out, present=layout.sums)
 
 
@@ -149,18 +152,35 @@ def _outer(f: FloatArray, b: FloatArray, scale: float = -1.0) -> FloatArray:
     return np.ascontiguousarray(((float(scale) * f)[:, :, None] * b[:, None, :]).reshape(-1, 9))
 
 
-def _contact_counts(ci: NDArray[np.int64], cj: NDArray[np.int64], nrm: FloatArray,
-                    n: int) -> tuple[FloatArray, FloatArray]:
-    """Per-particle contact number and the upper triangle (:data:`SYM6`, (n, 6)) of the fabric sum n (x) n
-    (the sums over i and over j added last; each summed in contact order, as ``np.bincount`` adds its weights).
+def _normals_t(branch: FloatArray) -> FloatArray:
+    """(3, M) unit vectors from j to i, transposed: :attr:`Contacts.normal <demcg.snapshot.Contacts.normal>`
+    ``.T`` bit for bit (the same squares summed in the same order, the same division; zero where the branch has
+    no length), built from the branch's columns (no (M, 3) temporaries)."""
+    bt = np.array(np.asarray(branch).T, dtype=np.float64, order="C", copy=True)  # divided in place below
+    s = bt[0] * bt[0]
+    s += bt[1] * bt[1]
+    s += bt[2] * bt[2]
+    nrm = np.sqrt(s)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        np.divide(bt, nrm, out=bt)
+    bad = ~(nrm > 0)
+    if bad.any():
+        bt[:, bad] = 0.0
+    return bt
+
+
+def _contact_counts(ci: NDArray[np.int64], cj: NDArray[np.int64], nt: FloatArray, n: int, z: FloatArray | None,
+                    fab: FloatArray | None) -> None:
+    """Per-particle contact number into ``z`` (n,) and the upper triangle (:data:`SYM6`) of the fabric sum
+    n (x) n into the rows of ``fab`` (6, n), from the contacts' normals ``nt`` (3, M) (the sums over i and over j
+    added last; each summed in contact order, as ``np.bincount`` adds its weights; either output may be None).
     n (x) n is symmetric bit for bit (n_a n_c == n_c n_a), so its 6 channels lose nothing."""
-    z = (np.bincount(ci, minlength=n).astype(np.float64) + np.bincount(cj, minlength=n).astype(np.float64))
-    nt = np.ascontiguousarray(nrm.T, dtype=np.float64)  # (3, M): contiguous weights for bincount
-    fab = np.empty((n, 6))
-    for q, (a, c) in enumerate(SYM6):
-        w = nt[a] * nt[c]
-        fab[:, q] = np.bincount(ci, weights=w, minlength=n) + np.bincount(cj, weights=w, minlength=n)
-    return z, fab
+    if z is not None:
+        np.add(np.bincount(ci, minlength=n), np.bincount(cj, minlength=n), out=z, casting="unsafe")
+    if fab is not None:
+        for q, (a, c) in enumerate(SYM6):
+            w = nt[a] * nt[c]
+            np.add(np.bincount(ci, weights=w, minlength=n), np.bincount(cj, weights=w, minlength=n), out=fab[q])
 
 
 def wrap_positions(x: FloatArray, snap: Snapshot) -> FloatArray:
@@ -186,35 +206,38 @@ def effective_contact_mode(kernel: object, contacts: str) -> str:
 def _particle_channels(snap: Snapshot, layout: Layout = FULL) -> FloatArray:
     """The (N, width of the particle group) per-particle values of the particle sums of ``layout``, in its
     channel order: mass, volume, 1, diameter, momentum, the upper triangle of m v (x) v, contact number and
-    fabric (from the pair contacts; counted only when asked for)."""
+    fabric (from the pair contacts; counted only when asked for).
+
+    Built channel by channel into a (width, N) array (contiguous rows: no strided column writes, no (N, k)
+    temporaries) and returned as its transpose (a view, F order)."""
     p, c = snap.particles, snap.contacts
     n = p.n
     g0, g1 = layout.groups[0]  # the particle group comes first (the caller checked it is there)
     ch = layout.channels
-    pv = np.empty((n, g1 - g0))
+    pt = np.empty((g1 - g0, n))
 
-    def col(name: str) -> int:
+    def row(name: str) -> int:
         return ch[name][0] - g0
 
     if "contact_number" in ch or "fabric" in ch:
-        z, fab = _contact_counts(np.ascontiguousarray(c.i, dtype=np.int64), np.ascontiguousarray(c.j, dtype=np.int64),
-                                 np.ascontiguousarray(c.normal, dtype=np.float64), n)
-        if "contact_number" in ch:
-            pv[:, col("contact_number")] = z
-        if "fabric" in ch:
-            pv[:, col("fabric"):col("fabric") + 6] = fab
-    for name, value in (("mass", p.mass), ("volume", p.volume), ("number", 1.0), ("diameter", p.diameter)):
+        _contact_counts(np.ascontiguousarray(c.i, dtype=np.int64), np.ascontiguousarray(c.j, dtype=np.int64),
+                        _normals_t(c.branch) if "fabric" in ch else np.empty((3, 0)), n,
+                        pt[row("contact_number")] if "contact_number" in ch else None,
+                        pt[row("fabric"):row("fabric") + 6] if "fabric" in ch else None)
+    for name in ("mass", "number", "diameter"):
         if name in ch:
-            pv[:, col(name)] = value
+            pt[row(name)] = 1.0 if name == "number" else getattr(p, name)
+    if "volume" in ch:
+        np.multiply(np.pi / 6.0, p.diameter**3, out=pt[row("volume")])  # Particles.volume
     if "momentum" in ch or "momentum_flux" in ch:
-        mv = p.mass[:, None] * p.velocity
-        if "momentum" in ch:
-            pv[:, col("momentum"):col("momentum") + 3] = mv
+        vt = np.ascontiguousarray(np.asarray(p.velocity, dtype=np.float64).T)
+        mvt = pt[row("momentum"):row("momentum") + 3] if "momentum" in ch else np.empty((3, n))
+        np.multiply(p.mass, vt, out=mvt)  # m v, as p.mass[:, None] * p.velocity
         if "momentum_flux" in ch:
-            k0 = col("momentum_flux")
+            k0 = row("momentum_flux")
             for q, (a, b) in enumerate(SYM6):
-                pv[:, k0 + q] = mv[:, a] * p.velocity[:, b]
-    return pv
+                np.multiply(mvt[a], vt[b], out=pt[k0 + q])
+    return pt.T
 
 
 def prepare_items(snap: Snapshot, contacts: str = "line", exclude_fixed: bool = False,
@@ -245,15 +268,17 @@ def prepare_items(snap: Snapshot, contacts: str = "line", exclude_fixed: bool = 
         check_fixed_identified(snap)
     p = snap.particles
     pos = wrap_positions(p.position, snap)
-    keep = ~p.fixed if exclude_fixed else np.ones(p.n, bool)
+    keep = ~p.fixed if exclude_fixed else None
+
+    def kept(x: FloatArray) -> FloatArray:  # the rows of the particles deposited (all: no copy when contiguous)
+        return np.ascontiguousarray(x if keep is None else x[keep], dtype=np.float64)
+
     ch = layout.channels
     points: list[tuple[FloatArray, FloatArray, int]] = []
     if any(k in ch for k in GROUP_SUMS[0]):
-        pv = _particle_channels(snap, layout)
-        points.append((np.ascontiguousarray(pos[keep]), np.ascontiguousarray(pv[keep]), layout.groups[0][0]))
+        points.append((kept(pos), kept(_particle_channels(snap, layout)), layout.groups[0][0]))
     if snap.atom_stress is not None and "atom_stress" in ch:  # the program's per-particle virial, at the centres
-        points.append((np.ascontiguousarray(pos[keep]),
-                       np.ascontiguousarray(snap.atom_stress[keep].reshape(-1, 9)), ch["atom_stress"][0]))
+        points.append((kept(pos), kept(snap.atom_stress.reshape(-1, 9)), ch["atom_stress"][0]))
     segments: list[tuple[FloatArray, FloatArray, FloatArray, int]] = []
     walls = "wall_stress" in ch or "wall_force" in ch
     if "contact_stress" in ch or walls:

@@ -68,10 +68,11 @@ def deposit_segments(loop: Loop, extra: Sequence[Any], a0: FloatArray, e0: Float
     :mod:`.mercury_segments`)."""
     c = segment_reach(p)
     sa = slab_axis(g)
-    sw = int(math.ceil((2.0 * c + float(np.abs(e0[:, sa]).max())) / g.h[sa])) + 2
-    b0 = a0 + e0
-    cmin = np.minimum(a0, b0)
-    cmax = np.maximum(a0, b0)
-    span = 2.0 * c + float(np.abs(e0).max())
+    emax = np.abs(e0).max(axis=0)  # the longest extent along each axis
+    sw = int(math.ceil((2.0 * c + float(emax[sa])) / g.h[sa])) + 2
+    cmax = a0 + e0
+    cmin = np.minimum(a0, cmax)
+    np.maximum(a0, cmax, out=cmax)
+    span = 2.0 * c + float(emax.max())
     im, nb1, nb2, maxc = images(cmin, cmax, c, span, g, periodic, period, sa, sw)
     run(loop.driver, (a0, e0, vals, out, g, p), im, lambda: loop.scratch(maxc, vals.shape[1]), extra, nb1, nb2)

@@ -137,7 +137,12 @@ def images(cmin: FloatArray, cmax: FloatArray, reach: float, span: float, g: Gri
         cap = cnt
     order = np.argsort(key[:cnt])  # introsort: deterministic for the same input
     start = np.searchsorted(key[:cnt][order], np.arange(nb1 * nb2 + 1, dtype=np.int64) * ncell).astype(np.int64)
-    im = Images(np.ascontiguousarray(item[:cnt][order]), np.ascontiguousarray(shifts[sidx[:cnt][order]]), start)
+    if shifts.shape[0] == 1 and cnt == cmin.shape[0]:
+        # one image per item, item-major: item[:cnt] is 0..M-1, so the sorted items are the order itself, and
+        # every shift is the one (zero) shift (np.zeros: untouched pages read as zeros, nothing to gather)
+        im = Images(order.astype(np.int64, copy=False), np.zeros((cnt, 3)), start)
+    else:
+        im = Images(np.ascontiguousarray(item[:cnt][order]), np.ascontiguousarray(shifts[sidx[:cnt][order]]), start)
     maxc = max(1, max(int(math.ceil(span / g.h[k])) + 3 for k in range(3)))
     return im, nb1, nb2, maxc
 
