@@ -228,7 +228,7 @@ def _particle_channels(snap: Snapshot, layout: Layout = FULL) -> FloatArray:
         if name in ch:
             pt[row(name)] = 1.0 if name == "number" else getattr(p, name)
     if "volume" in ch:
-        np.multiply(np.pi / 6.0, p.diameter**3, out=pt[row("volume")])  # Particles.volume
+        pt[row("volume")] = p.volume  # (the snapshot's own definition, not a copy of its formula)
     if "momentum" in ch or "momentum_flux" in ch:
         vt = np.ascontiguousarray(np.asarray(p.velocity, dtype=np.float64).T)
         mvt = pt[row("momentum"):row("momentum") + 3] if "momentum" in ch else np.empty((3, n))
