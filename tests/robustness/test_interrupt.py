@@ -60,15 +60,6 @@ def _cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "demcg", *args]
 
 
-def _main_in_process(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
-    """``demcg ARGS`` in this process: (exit code, stdout, stderr)."""
-    from demcg.cli import main
-
-    rc = main(list(args))
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
 def _visible(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if not p.name.startswith(".")) if folder.is_dir() else []
 
@@ -229,14 +220,9 @@ def _arrays(path: Path) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses Linux inotify")
-def test_resume_completes_an_interrupted_series(long_case: Path, tmp_path: Path,
-                                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_resume_completes_an_interrupted_series(long_case: Path, tmp_path: Path) -> None:
     """SIGKILL mid-write, then ``--resume``: the files already written are kept (not recomputed), the
-    stale temporary file is removed, the rest is computed, and the result equals an uninterrupted run.
-
-    Only the killed run needs its own process; the resume, the uninterrupted reference and the refused
-    resume run in this one (``demcg.cli.main``, what the ``demcg`` script calls), which has the engine
-    loaded already instead of paying a cold interpreter start each."""
+    stale temporary file is removed, the rest is computed, and the result equals an uninterrupted run."""
     out = tmp_path / "out"
     out.mkdir()
     watch = _Watch([out], _Watch.IN_CREATE)
@@ -251,11 +237,10 @@ def test_resume_completes_an_interrupted_series(long_case: Path, tmp_path: Path,
     kept = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in _check_folder(out, killed=True)}
     assert 1 <= len(kept) < 4 + len(EXTRA_TIMES)
 
-    capsys.readouterr()
-    rc, stdout, stderr = _main_in_process(capsys, "fields", str(long_case), "-o", str(out), *GRID, "--times", "all",
-                                          "--resume")
-    assert rc == 0, stderr
-    assert stdout.count("kept ") == len(kept), stdout  # the complete files were not recomputed
+    r = subprocess.run(_cmd("fields", str(long_case), "-o", str(out), *GRID, "--times", "all", "--resume"),
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count("kept ") == len(kept), r.stdout  # the complete files were not recomputed
     files = _check_folder(out, killed=False)  # no temporary file left either
     assert len(files) == 4 + len(EXTRA_TIMES)
     for name, (mtime, data) in kept.items():
@@ -264,8 +249,9 @@ def test_resume_completes_an_interrupted_series(long_case: Path, tmp_path: Path,
     assert len(list(pvd.iter("DataSet"))) == len(files)
 
     ref = tmp_path / "ref"  # the same run, uninterrupted
-    rc, _, stderr = _main_in_process(capsys, "fields", str(long_case), "-o", str(ref), *GRID, "--times", "all", "-q")
-    assert rc == 0, stderr
+    r = subprocess.run(_cmd("fields", str(long_case), "-o", str(ref), *GRID, "--times", "all", "-q"),
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
     assert [p.name for p in _visible(ref)] == [p.name for p in _visible(out)]
     for p in files:
         a, b = _arrays(p), _arrays(ref / p.name)
@@ -274,10 +260,11 @@ def test_resume_completes_an_interrupted_series(long_case: Path, tmp_path: Path,
             np.testing.assert_array_equal(a[k], b[k])
 
     # resuming with another grid must not mix grids in one series
-    rc, _, stderr = _main_in_process(capsys, "fields", str(long_case), "-o", str(out), "--grid", "10x10x1",
-                                     "--average", "z", "--width", "1d", "--times", "all", "--resume", "-q")
-    assert rc == 2 and "Traceback" not in stderr
-    assert len(stderr.strip().splitlines()) == 1 and "--resume" in stderr, stderr
+    r = subprocess.run(_cmd("fields", str(long_case), "-o", str(out), "--grid", "10x10x1", "--average", "z",
+                            "--width", "1d", "--times", "all", "--resume", "-q"),
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "--resume" in r.stderr
 
 
 def test_resume_matches_exact_time_labels_only(tmp_path: Path) -> None:
